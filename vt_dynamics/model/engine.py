@@ -42,6 +42,9 @@ REJECTION_KINDS = (
 )
 #: Accepted samples that start a new synchronised segment.
 RESYNC_KINDS = ('gap',)
+#: Counted in samples, not events: input that never reached the engine (a transport loss
+#: reported by :meth:`StreamingEngine.mark_input_lost`); the next sample re-synchronises.
+INPUT_LOST = 'input_lost'
 
 
 class EngineError(ValueError):
@@ -580,6 +583,9 @@ class StreamingEngine:
         self.model = DiscreteForceModel(params, self.period_ns / NANOSECONDS_PER_SECOND,
                                         block_length)
         self.counts = dict.fromkeys(REJECTION_KINDS + RESYNC_KINDS, 0)
+        self.counts[INPUT_LOST] = 0
+        #: How many times input was lost (each may lose many samples).
+        self.input_loss_events = 0
         self.accepted_count = 0
         self.output_count = 0
         self.implied_speed_mps = math.nan
@@ -654,6 +660,35 @@ class StreamingEngine:
         steps = self._compute_due_steps()
         self.reset()
         self._accept_one(stamp_ns, chainage_m, z_up_m)
+        if steps is None:
+            return EngineOutput(_NO_STAMPS, _NO_FORCES, events)
+        return EngineOutput(steps[0], steps[1], events)
+
+    def mark_input_lost(self, lost_samples):
+        """
+        Record that ``lost_samples`` input samples never arrived before the next one.
+
+        Nothing is interpolated over the hole: the outputs of the samples received so far
+        are returned (normally none left: each sample computes what it can) and the engine
+        restarts, so the next sample begins a new synchronised segment exactly as a fresh
+        engine would. Counted in ``counts['input_lost']`` (samples) and
+        ``input_loss_events``, apart from a chainage ``gap`` in the track data.
+
+        Returns
+        -------
+        EngineOutput
+
+        """
+        lost_samples = int(lost_samples)
+        if lost_samples <= 0:
+            raise ValueError(f'lost_samples = {lost_samples!r} must be >= 1')
+        self.counts[INPUT_LOST] += lost_samples
+        self.input_loss_events += 1
+        message = (f'input overrun: {lost_samples} sample(s) lost in transport: '
+                   're-synchronising')
+        steps = self._compute_due_steps()
+        self.reset()
+        events = [(INPUT_LOST, 0, message)]
         if steps is None:
             return EngineOutput(_NO_STAMPS, _NO_FORCES, events)
         return EngineOutput(steps[0], steps[1], events)

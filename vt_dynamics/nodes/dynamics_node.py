@@ -59,10 +59,11 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
-from vt_dynamics.model.engine import InputLimits, REJECTION_KINDS, RESYNC_KINDS
+from vt_dynamics.io.cdr import CdrError, decode_point_stamped, WrenchTemplate
+from vt_dynamics.model.engine import INPUT_LOST, InputLimits, REJECTION_KINDS, RESYNC_KINDS
 from vt_dynamics.model.engine import StreamingEngine
 from vt_dynamics.model.parameters import ParameterError
-from vt_dynamics.nodes.conversions import NANOSECONDS_PER_SECOND, qos_profile, stamp_to_ns
+from vt_dynamics.nodes.streams import publish_until_sent, stream_qos, StreamReader
 from vt_dynamics.nodes.ros_parameters import declare_vehicle_parameters
 from vt_dynamics.nodes.ros_parameters import touches_vehicle_parameters
 from vt_dynamics.nodes.ros_parameters import vehicle_parameters_from_node
@@ -75,6 +76,8 @@ DIAGNOSTICS_TOPIC = '/diagnostics'
 WARNING_INTERVAL_S = 5.0
 #: Input silence after which the diagnostics warn [s].
 INPUT_TIMEOUT_S = 2.0
+#: Samples taken per wake-up at most, so the executor is serviced between batches.
+TAKE_BATCH = 256
 
 #: Node options: name -> (default, description, read_only, range or None).
 _OPTIONS = {
@@ -91,10 +94,16 @@ _OPTIONS = {
                           "'best_effort'", True, None),
     'input_depth': (1000, 'QoS keep-last depth of track/irregularity [messages]', True,
                     (1, 1000000)),
+    'input_history': ('keep_last', "QoS history of track/irregularity: 'keep_last' (a "
+                      "reader a full depth behind loses samples, counted as input_lost) or "
+                      "'keep_all' (lossless: a faster writer is held back)", True, None),
     'output_reliability': ('reliable', "QoS reliability of wheel_force/axle_N: 'reliable' "
                            "or 'best_effort'", True, None),
     'output_depth': (1000, 'QoS keep-last depth of wheel_force/axle_N [messages]', True,
                      (1, 1000000)),
+    'output_history': ('keep_last', "QoS history of wheel_force/axle_N: 'keep_last' or "
+                       "'keep_all' (lossless: publishing waits for the slowest keep_all "
+                       'reader, which holds back the input in turn)', True, None),
     'diagnostics_period_s': (1.0, 'period of the /diagnostics status [s]', True, None),
 }
 
@@ -152,9 +161,13 @@ class DynamicsNode(Node):
         if not (math.isfinite(diagnostics_period_s) and diagnostics_period_s > 0.0):
             raise ValueError(f'diagnostics_period_s = {diagnostics_period_s!r} must be a '
                              'positive finite number [s]')
-        input_qos = qos_profile(option('input_reliability'), option('input_depth'), 'input')
-        output_qos = qos_profile(option('output_reliability'), option('output_depth'),
-                                 'output')
+        input_qos = stream_qos(option('input_reliability'), option('input_depth'),
+                               option('input_history'), 'input')
+        output_qos = stream_qos(option('output_reliability'), option('output_depth'),
+                                option('output_history'), 'output')
+        self._lossless_output = option('output_history') == 'keep_all'
+        self.output_retries = 0
+        self.malformed_inputs = 0
 
         self._period_ns = self.engine.period_ns
         self._last_step_ns = None
@@ -164,34 +177,26 @@ class DynamicsNode(Node):
         self._faults_reported = 0
         self._waiting_logged = False
         self._synchronised_logged = False
-        kinds = REJECTION_KINDS + RESYNC_KINDS
+        kinds = REJECTION_KINDS + RESYNC_KINDS + (INPUT_LOST,)
         self._warned_count = dict.fromkeys(kinds, 0)
         self._last_warning_s = dict.fromkeys(kinds, -math.inf)
         self._last_message = dict.fromkeys(kinds, '')
         self._last_input_monotonic_s = None
         self._diagnostics_counts = (0, dict(self.engine.counts), time.monotonic())
 
-        self._messages = []
-        # One shared stamp per step: the four messages are published (serialised) before it
-        # changes, so reusing the objects is safe and saves Python allocations.
-        self._stamp = None
-        for axle in range(1, 5):
-            message = WrenchStamped()
-            message.header.frame_id = f'axle_{axle}'
-            if self._stamp is None:
-                self._stamp = message.header.stamp
-            else:
-                message.header.stamp = self._stamp
-            self._messages.append(message)
-        self._force_z_targets = [message.wrench.force for message in self._messages]
+        # Pre-serialised messages with the stamp and force patched in: cheaper than
+        # serialising a WrenchStamped object per axle and step (README, Performance).
+        self._templates = [WrenchTemplate(f'axle_{axle}') for axle in range(1, 5)]
         # Not self._publishers: that is rclpy.Node's own list of every publisher it owns.
         self._force_publishers = [self.create_publisher(WrenchStamped, topic, output_qos)
                                   for topic in OUTPUT_TOPICS]
         self._publish_calls = [publisher.publish for publisher in self._force_publishers]
         self._diagnostics_publisher = self.create_publisher(
             DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
-        self._input_subscription = self.create_subscription(PointStamped, INPUT_TOPIC,
-                                                            self._on_sample, input_qos)
+        # Taken in bulk with sequence numbers (nodes/streams.py): exact input loss counts.
+        self._input = StreamReader(self)
+        self._input.add(PointStamped, INPUT_TOPIC, input_qos)
+        self._service = None
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_timer(diagnostics_period_s, self._publish_diagnostics)
@@ -210,13 +215,46 @@ class DynamicsNode(Node):
         return float(self.engine.axle_distances_m[-1])
 
     # ---- input ----
-    def _on_sample(self, message):
+    def pump(self, timeout_s, service=None):
+        """
+        Wait up to ``timeout_s`` for input, then process what is ready (the runner's loop).
+
+        ``service`` (the runner's executor service) is called while a keep_all output is
+        held back by a slow reader, so diagnostics and services keep running.
+        """
+        self._service = service
+        if not self._input.wait(timeout_s):
+            return 0
+        taken = self._input.take(0, TAKE_BATCH)
+        for data, lost_before in taken:
+            self._on_sample(data, lost_before)
+        return len(taken)
+
+    def _on_sample(self, data, lost_before=0):
         try:
-            self._process(stamp_to_ns(message.header.stamp), message.point.x, message.point.z)
+            if lost_before:
+                self._note_input_lost(lost_before)
+            try:
+                stamp_ns, chainage_m, _, z_up_m = decode_point_stamped(data)
+            except CdrError as exc:
+                self.malformed_inputs += 1
+                self.get_logger().error(f'malformed input message dropped ({exc})',
+                                        throttle_duration_sec=WARNING_INTERVAL_S)
+                return
+            self._process(stamp_ns, chainage_m, z_up_m)
         except Exception as exc:  # noqa: B902 - a callback must never take the node down
             self.engine.reset()
             self.state_faults += 1
             self.get_logger().error(f'sample processing failed ({exc!r}); engine reset')
+
+    def _note_input_lost(self, lost):
+        output = self.engine.mark_input_lost(lost)
+        for kind, _index, text in output.events:
+            self._note_event(kind, text)
+        if output.forces_n.shape[0]:
+            self._publish(output.stamps_ns.tolist(), output.forces_n.tolist())
+        self._last_step_ns = self._next_publish_ns = None
+        self._waiting_logged = self._synchronised_logged = False
 
     def _process(self, stamp_ns, chainage_m, z_up_m):
         engine = self.engine
@@ -252,26 +290,35 @@ class DynamicsNode(Node):
     def _publish(self, stamps, forces):
         period = self._period_ns
         decimation_ns = period * self.decimation
-        stamp = self._stamp
-        targets = self._force_z_targets
-        messages = self._messages
+        templates = self._templates
         calls = self._publish_calls
+        publishers = self._force_publishers
+        lossless = self._lossless_output
         last = self._last_step_ns
         next_publish = self._next_publish_ns
         published = 0
         for step_ns, row in zip(stamps, forces):
             # A new segment (start, gap, reset) publishes its first step.
             if last is None or step_ns != last + period or step_ns >= next_publish:
-                stamp.sec, stamp.nanosec = divmod(step_ns, NANOSECONDS_PER_SECOND)
                 for axle in range(4):
-                    targets[axle].z = row[axle]
-                    calls[axle](messages[axle])
+                    data = templates[axle].encode(step_ns, row[axle])
+                    if lossless:
+                        self.output_retries += publish_until_sent(
+                            publishers[axle], data, self._keep_going)
+                    else:
+                        calls[axle](data)
                 next_publish = step_ns + decimation_ns
                 published += 1
             last = step_ns
         self._last_step_ns = last
         self._next_publish_ns = next_publish
         self.published_steps += published
+
+    def _keep_going(self):
+        # Between retries of a held-back publish: keep timers and services alive.
+        if self._service is not None:
+            self._service()
+        return self.context.ok()
 
     def _note_event(self, kind, text):
         self._warned_count[kind] += 1
@@ -327,7 +374,11 @@ class DynamicsNode(Node):
             self._flush_warning(kind, now_s)
         rejected = {kind: counts[kind] - counts_before[kind] for kind in REJECTION_KINDS
                     if counts[kind] > counts_before[kind]}
+        lost = counts[INPUT_LOST] - counts_before[INPUT_LOST]
         reasons = []
+        if lost:
+            # Transport loss, not the track: say so in words a user can act on.
+            reasons.append(f'input overrun: {lost} samples lost')
         level = DiagnosticStatus.OK
         if self.state_faults > self._faults_reported:
             level = DiagnosticStatus.ERROR
@@ -359,14 +410,23 @@ class DynamicsNode(Node):
             'published_steps': self.published_steps,
             'synchronised': engine.synchronised,
             # DDS matches (not graph entries): who really receives, and from whom.
-            'input_publishers': self._input_subscription.get_publisher_count(),
+            'input_publishers': self._input.publisher_count(0),
             'output_subscribers': min(publisher.get_subscription_count()
                                       for publisher in self._force_publishers),
         }
         values.update(counts)
+        values['input_loss_events'] = engine.input_loss_events
+        values['input_received'] = self._input.loss[0].received
+        values['malformed_inputs'] = self.malformed_inputs
+        values['output_retries'] = self.output_retries
         values['state_faults'] = self.state_faults
         status.values = [KeyValue(key=key, value=str(value)) for key, value in values.items()]
         return status
+
+    def destroy_node(self):
+        """Destroy the input stream, then the node."""
+        self._input.destroy()
+        return super().destroy_node()
 
     def _publish_diagnostics(self):
         array = DiagnosticArray()

@@ -20,6 +20,12 @@ from vt_dynamics.model.parameters import ParameterError
 
 #: How long one spin waits for work [s]; bounds the reaction time to a stop signal.
 SPIN_TIMEOUT_S = 0.1
+#: A node with a high-rate stream (``node.pump``) services its executor (timers, services,
+#: low-rate subscriptions) this often [s]: one ``spin_once(0)`` costs about 90 us here, so
+#: per wake-up it would cost more than the samples it interrupts.
+SERVICE_PERIOD_S = 0.02
+#: ``spin_once(0)`` calls per service slot: each runs at most one ready callback.
+SERVICE_CALLS = 3
 
 
 def run_node(node_factory, args=None,
@@ -45,8 +51,12 @@ def run_node(node_factory, args=None,
         node = node_factory()
         executor = EventsExecutor()
         executor.add_node(node)
-        while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+        pump = getattr(node, 'pump', None)
+        if pump is None:
+            while not stop.is_set() and rclpy.ok():
+                executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+        else:
+            _pump_and_service(node, pump, executor, stop)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except user_errors as exc:
@@ -59,3 +69,20 @@ def run_node(node_factory, args=None,
         for signum, handler in previous.items():
             signal.signal(signum, handler)
     return 0
+
+
+def _pump_and_service(node, pump, executor, stop):
+    """Alternate the node's stream pump (waits up to a slot) with executor service."""
+    import time
+    next_service_s = [0.0]
+
+    def service():
+        now_s = time.monotonic()
+        if now_s >= next_service_s[0]:
+            next_service_s[0] = now_s + SERVICE_PERIOD_S
+            for _ in range(SERVICE_CALLS):
+                executor.spin_once(timeout_sec=0)
+
+    while not stop.is_set() and rclpy.ok():
+        pump(SERVICE_PERIOD_S, service)
+        service()

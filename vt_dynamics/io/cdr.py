@@ -1,0 +1,118 @@
+"""
+Fixed-layout CDR codecs for the two high-rate message types (pure Python, no ROS imports).
+
+Decoding a ``raw=True`` subscription's bytes at fixed offsets costs a fraction of a typed
+rclpy callback (which builds a Python message object per sample), and publishing a
+pre-serialised template with the stamp and the force patched in place costs less than
+serialising a ``WrenchStamped`` object (measured: README, Performance). Only the fields the
+project's contract uses are read or written; the layout is the standard XCDR1 encoding that
+ROS 2 writes (4-byte encapsulation header, then fields aligned to their size, relative to
+the end of that header). Both byte orders are read; templates are little-endian, as rclpy
+writes on x86.
+
+PointStamped: header.stamp (int32 sec, uint32 nanosec), header.frame_id (uint32 length
+incl. NUL, bytes), point (3 x float64, aligned to 8). WrenchStamped: the same header, then
+force and torque (6 x float64).
+"""
+
+import struct
+
+NANOSECONDS_PER_SECOND = 1_000_000_000
+_HEADER_SIZE = 4
+#: Encapsulation identifiers (first two bytes): CDR big-endian, CDR little-endian.
+_BIG, _LITTLE = b'\x00\x00', b'\x00\x01'
+_STAMP = {_LITTLE: struct.Struct('<iII'), _BIG: struct.Struct('>iII')}
+_VECTOR = {_LITTLE: struct.Struct('<ddd'), _BIG: struct.Struct('>ddd')}
+_DOUBLE = {_LITTLE: struct.Struct('<d'), _BIG: struct.Struct('>d')}
+_STAMP_LE = struct.Struct('<iI')
+
+
+class CdrError(ValueError):
+    """Bytes that are not a CDR message of the expected layout."""
+
+
+def _header(data):
+    """Return (byte order key, stamp [ns], offset of the first field after the header)."""
+    kind = bytes(data[:2])
+    stamp = _STAMP.get(kind)
+    if stamp is None or len(data) < _HEADER_SIZE + 12:
+        raise CdrError(f'not a CDR message (encapsulation {kind.hex()!r}, {len(data)} bytes)')
+    sec, nanosec, name_length = stamp.unpack_from(data, _HEADER_SIZE)
+    end = 12 + name_length
+    aligned = (end + 7) & ~7
+    return kind, sec * NANOSECONDS_PER_SECOND + nanosec, aligned
+
+
+def decode_point_stamped(data):
+    """
+    Read a serialised ``geometry_msgs/PointStamped``.
+
+    Returns
+    -------
+    tuple
+        (stamp [ns] int, x [m], y [m], z [m]).
+
+    Raises
+    ------
+    CdrError
+        Too short or not CDR.
+
+    """
+    kind, stamp_ns, offset = _header(data)
+    if len(data) < _HEADER_SIZE + offset + 24:
+        raise CdrError(f'PointStamped too short ({len(data)} bytes)')
+    x, y, z = _VECTOR[kind].unpack_from(data, _HEADER_SIZE + offset)
+    return stamp_ns, x, y, z
+
+
+def decode_wrench_force_z(data):
+    """
+    Read stamp and ``wrench.force.z`` of a serialised ``geometry_msgs/WrenchStamped``.
+
+    Returns
+    -------
+    tuple
+        (stamp [ns] int, force z [N]).
+
+    """
+    kind, stamp_ns, offset = _header(data)
+    if len(data) < _HEADER_SIZE + offset + 48:
+        raise CdrError(f'WrenchStamped too short ({len(data)} bytes)')
+    return stamp_ns, _DOUBLE[kind].unpack_from(data, _HEADER_SIZE + offset + 16)[0]
+
+
+class WrenchTemplate:
+    """
+    A serialised ``WrenchStamped`` with a fixed ``frame_id``; stamp and force.z patched in.
+
+    Parameters
+    ----------
+    frame_id : str
+        Header frame id (``axle_N``).
+
+    """
+
+    def __init__(self, frame_id):
+        name = frame_id.encode('utf-8') + b'\x00'
+        body = bytearray(_STAMP_LE.pack(0, 0) + struct.pack('<I', len(name)) + name)
+        body.extend(bytes(-len(body) % 8))
+        self._force_z_offset = _HEADER_SIZE + len(body) + 16
+        body.extend(bytes(48))
+        self.buffer = bytearray(_LITTLE + b'\x00\x00') + body
+
+    def encode(self, stamp_ns, force_z_n):
+        """Return the message bytes for this stamp [ns] and force [N] (a new bytes object)."""
+        buffer = self.buffer
+        _STAMP_LE.pack_into(buffer, _HEADER_SIZE, *divmod(stamp_ns, NANOSECONDS_PER_SECOND))
+        _DOUBLE[_LITTLE].pack_into(buffer, self._force_z_offset, force_z_n)
+        return bytes(buffer)
+
+
+def encode_point_stamped(stamp_ns, x_m, y_m, z_m, frame_id='track'):
+    """Return a serialised ``geometry_msgs/PointStamped`` (little-endian)."""
+    name = frame_id.encode('utf-8') + b'\x00'
+    body = bytearray(_STAMP_LE.pack(*divmod(int(stamp_ns), NANOSECONDS_PER_SECOND))
+                     + struct.pack('<I', len(name)) + name)
+    body.extend(bytes(-len(body) % 8))
+    body.extend(_VECTOR[_LITTLE].pack(x_m, y_m, z_m))
+    return _LITTLE + b'\x00\x00' + bytes(body)

@@ -1,0 +1,197 @@
+"""
+High-rate topic I/O with exact loss accounting and optional back-pressure.
+
+Why not ordinary subscriptions: the EventsExecutor of the rclpy 7.1 wheels fails with
+``SystemError: null argument to internal routine`` on a callback that takes the message info
+(the only way to get DDS publication sequence numbers), and the SingleThreadedExecutor
+rebuilds its wait set for every message (about 4,000 messages/s at most here). A
+:class:`StreamReader` owns its own rcl subscriptions and one wait set, and takes every sample
+that is ready per wake-up as raw CDR bytes with its sequence number: losses are counted
+exactly (:class:`vt_dynamics.analysis.sequence.SequenceLossCounter`) and the per-message cost
+is one ``take`` and a fixed-offset decode.
+
+The subscriptions are created on the node's rcl handle but not registered with the Python
+``Node``, so the node's executor never takes their samples (it would race the reader); they
+still appear in the ROS graph under the node's name, as any subscription does.
+
+Back-pressure: with ``history='keep_all'`` (reliable) a writer keeps every sample until each
+reader has it, and a reader keeps every sample until it is taken, both within the
+middleware's resource limits (Fast DDS here: a writer blocks after 10,000 unacknowledged
+samples, then ``publish`` raises after 100 ms). :func:`publish_until_sent` retries such a
+publish, so a fast producer is slowed to the pace of its slowest KEEP_ALL reader instead of
+losing samples.
+"""
+
+import time
+
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.type_support import check_for_type_support
+
+from vt_dynamics.analysis.sequence import SequenceLossCounter
+
+#: Accepted spellings of the QoS reliability and history options.
+RELIABILITY_POLICIES = {
+    'reliable': ReliabilityPolicy.RELIABLE,
+    'best_effort': ReliabilityPolicy.BEST_EFFORT,
+}
+HISTORY_POLICIES = {
+    'keep_last': HistoryPolicy.KEEP_LAST,
+    'keep_all': HistoryPolicy.KEEP_ALL,
+}
+#: Text of the rmw error raised by a KEEP_ALL publish whose history stayed full.
+_FULL_HISTORY_TEXT = 'cannot publish data'
+
+
+def stream_qos(reliability, depth, history, parameter_prefix):
+    """
+    QoS of a data stream from the reliability, depth and history options.
+
+    ``keep_all`` needs ``reliable`` (a best-effort writer never waits for a reader, so there
+    is no back-pressure to have); ``depth`` is the keep-last depth and is ignored by
+    ``keep_all``.
+
+    Raises
+    ------
+    ValueError
+        Naming the option (``<prefix>_reliability``, ``_depth``, ``_history``).
+
+    """
+    if reliability not in RELIABILITY_POLICIES:
+        raise ValueError(f'{parameter_prefix}_reliability = {reliability!r} must be one of '
+                         f'{sorted(RELIABILITY_POLICIES)}')
+    if history not in HISTORY_POLICIES:
+        raise ValueError(f'{parameter_prefix}_history = {history!r} must be one of '
+                         f'{sorted(HISTORY_POLICIES)}')
+    if isinstance(depth, bool) or not isinstance(depth, int) or depth < 1:
+        raise ValueError(f'{parameter_prefix}_depth = {depth!r} must be an integer >= 1')
+    if history == 'keep_all' and reliability != 'reliable':
+        raise ValueError(f"{parameter_prefix}_history = 'keep_all' needs "
+                         f"{parameter_prefix}_reliability = 'reliable' (back-pressure exists "
+                         'only between reliable endpoints)')
+    return QoSProfile(history=HISTORY_POLICIES[history], depth=depth,
+                      reliability=RELIABILITY_POLICIES[reliability])
+
+
+def is_full_history_error(exc):
+    """Tell whether a publish error is a KEEP_ALL writer's full history (retry it)."""
+    return _FULL_HISTORY_TEXT in str(exc)
+
+
+def publish_until_sent(publisher, data, keep_going=None):
+    """
+    Publish, retrying while a KEEP_ALL writer's history is full (back-pressure).
+
+    Parameters
+    ----------
+    publisher : rclpy.publisher.Publisher
+    data : bytes or message
+    keep_going : callable, optional
+        Checked between retries; when it returns False the sample is given up.
+
+    Returns
+    -------
+    int
+        Retries needed (0 when the first publish went through); -1 if given up.
+
+    """
+    retries = 0
+    while True:
+        try:
+            publisher.publish(data)
+            return retries
+        except _rclpy.RCLError as exc:
+            if not is_full_history_error(exc):
+                raise
+            retries += 1
+            if keep_going is not None and not keep_going():
+                return -1
+
+
+class StreamReader:
+    """
+    Raw subscriptions taken in bulk from one wait set, with per-topic loss counters.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        Owner of the rcl subscriptions (their names resolve in its namespace).
+
+    Attributes
+    ----------
+    loss : list of SequenceLossCounter
+        One per subscription, in the order of :meth:`add`.
+    topics : list of str
+        Fully qualified topic names, in the order of :meth:`add`.
+
+    """
+
+    def __init__(self, node):
+        self._node = node
+        self._handles = []
+        self._types = []
+        self.topics = []
+        self.loss = []
+        self._wait_set = None
+
+    def add(self, msg_type, topic, qos):
+        """Subscribe ``topic`` (raw CDR); returns its index."""
+        check_for_type_support(msg_type)
+        with self._node.handle:
+            handle = _rclpy.Subscription(self._node.handle, msg_type, topic,
+                                         qos.get_c_qos_profile())
+        self._handles.append(handle)
+        self._types.append(msg_type)
+        self.topics.append(handle.get_topic_name())
+        self.loss.append(SequenceLossCounter())
+        self._wait_set = None
+        return len(self._handles) - 1
+
+    def publisher_count(self, index):
+        """Writers matched by subscription ``index`` (DDS matches, not graph entries)."""
+        return self._handles[index].get_publisher_count()
+
+    def wait(self, timeout_s):
+        """Block until a sample is ready or ``timeout_s`` passed; returns ready indices."""
+        if not self._handles:
+            time.sleep(timeout_s)
+            return []
+        if self._wait_set is None:
+            self._wait_set = _rclpy.WaitSet(len(self._handles), 0, 0, 0, 0, 0,
+                                            self._node.context.handle)
+        wait_set = self._wait_set
+        wait_set.clear_entities()
+        for handle in self._handles:
+            wait_set.add_subscription(handle)
+        wait_set.wait(int(timeout_s * 1e9))
+        ready = set(wait_set.get_ready_entities('subscription'))
+        return [index for index, handle in enumerate(self._handles) if handle.pointer in ready]
+
+    def take(self, index, limit):
+        """
+        Take up to ``limit`` ready samples of subscription ``index``.
+
+        Returns
+        -------
+        list of tuple
+            ``(data, lost_before)``: the raw CDR bytes and how many samples of the same
+            writer were lost just before this one.
+
+        """
+        handle, msg_type, loss = self._handles[index], self._types[index], self.loss[index]
+        taken = []
+        observe = loss.observe
+        for _ in range(limit):
+            result = handle.take_message(msg_type, True)
+            if result is None:
+                break
+            data, info = result
+            taken.append((data, observe(info.get('publication_sequence_number'))))
+        return taken
+
+    def destroy(self):
+        """Destroy the subscriptions (before the node)."""
+        for handle in self._handles:
+            handle.destroy_when_not_in_use()
+        self._handles = []
+        self._wait_set = None
