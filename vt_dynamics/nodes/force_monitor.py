@@ -74,7 +74,6 @@ from geometry_msgs.msg import WrenchStamped
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from vt_dynamics.analysis.limits import (check_wheel_forces, GMTT0088_SOURCE,
@@ -82,11 +81,13 @@ from vt_dynamics.analysis.limits import (check_wheel_forces, GMTT0088_SOURCE,
 from vt_dynamics.analysis.running import (BACKWARDS, GAP, PERIOD_CHANGE, REPEAT, RunRms,
                                           SlidingRms, StampedStream)
 from vt_dynamics.analysis.spectra import pack_spectrum, WelchEstimator
+from vt_dynamics.io.cdr import CdrError, decode_wrench_force_z
 from vt_dynamics.model.frequency import best_primary_damping, sigma_q
 from vt_dynamics.nodes.ros_parameters import declare_vehicle_parameters
 from vt_dynamics.nodes.ros_parameters import touches_vehicle_parameters
 from vt_dynamics.nodes.ros_parameters import vehicle_parameters_from_node
 from vt_dynamics.nodes.runner import run_node
+from vt_dynamics.nodes.streams import stream_qos, StreamReader
 
 AXLES = (1, 2, 3, 4)
 FORCE_TOPICS = tuple(f'wheel_force/axle_{axle}' for axle in AXLES)
@@ -100,6 +101,8 @@ PROCESS_PERIOD_S = 0.05
 #: Relative speed change that triggers a new sigma_Q prediction [-].
 SIGMA_SPEED_TOLERANCE = 1e-3
 NANOSECONDS_PER_SECOND = 1_000_000_000
+#: Force messages taken per topic and wake-up at most.
+TAKE_BATCH = 1024
 
 #: name -> (default, description, read_only). Units are in the names and descriptions.
 PARAMETERS = {
@@ -127,6 +130,9 @@ PARAMETERS = {
     'diagnostics_period_s': (1.0, 'period of the /diagnostics statuses [s]', True),
     'input_depth': (10000, 'QoS keep-last depth of the force subscriptions [messages] '
                     '(reliable; absorbs pauses of the processing)', True),
+    'input_history': ('keep_last', "QoS history of the force subscriptions: 'keep_last' "
+                      "(losses counted as input_lost) or 'keep_all' (lossless with a "
+                      'keep_all dynamics node: it is held back instead)', True),
 }
 
 
@@ -351,16 +357,15 @@ class ForceMonitor(Node):
                             value('wavelength_max_m'), value('total_force_limit_n'),
                             value('dynamic_force_limit_n'), value('rms_limit_n'),
                             value('warn_fraction'), value('stale_timeout_s'))
-        depth = value('input_depth')
-        if isinstance(depth, bool) or not isinstance(depth, int) or depth < 1:
-            raise ValueError(f'input_depth = {depth!r} must be an integer >= 1')
+        force_qos = stream_qos('reliable', value('input_depth'), value('input_history'),
+                               'input')
         self.trackers = [AxleTracker(value('window_s'), value('spectrum_window_s'),
                                      value('spectrum_segment_s'), value('max_gap_s'))
                          for _ in AXLES]
         self._pending = [[] for _ in AXLES]
         self._last_receive_s = None
         self._last_received = [0] * len(AXLES)
-        self._last_report = (time.monotonic(), 0, 0, 0, 0)
+        self._last_report = (time.monotonic(), 0, 0, 0, 0, 0)
         self._spectra_published = [0] * len(AXLES)
         self._diagnostic_speed_mps = math.nan
         self._diagnostic_speed_name = ''
@@ -377,12 +382,11 @@ class ForceMonitor(Node):
         self.prediction_error = ''
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix='prediction')
 
-        force_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
-                               reliability=ReliabilityPolicy.RELIABLE)
-        self._force_subscriptions = [
-            self.create_subscription(WrenchStamped, topic, self._make_callback(index),
-                                     force_qos)
-            for index, topic in enumerate(FORCE_TOPICS)]
+        # Raw CDR taken in bulk with sequence numbers (nodes/streams.py): exact loss counts.
+        self._forces = StreamReader(self)
+        for topic in FORCE_TOPICS:
+            self._forces.add(WrenchStamped, topic, force_qos)
+        self.malformed_inputs = 0
         self.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, 50)
         self._rms_publishers = [self.create_publisher(WrenchStamped, topic, 10)
                                 for topic in RMS_TOPICS]
@@ -447,13 +451,24 @@ class ForceMonitor(Node):
         return SetParametersResult(successful=True)
 
     # ---- input ----
-    def _make_callback(self, index):
-        pending = self._pending
+    def pump(self, timeout_s, service=None):
+        """Wait up to ``timeout_s`` for force messages and queue what is ready (runner loop)."""
+        taken = 0
+        for index in self._forces.wait(timeout_s):
+            pending = self._pending[index]
+            for data, _lost_before in self._forces.take(index, TAKE_BATCH):
+                try:
+                    pending.append(decode_wrench_force_z(data))
+                except CdrError as exc:
+                    self.malformed_inputs += 1
+                    self.get_logger().error(f'malformed force message dropped ({exc})',
+                                            throttle_duration_sec=5.0)
+                taken += 1
+        return taken
 
-        def on_force(message):
-            stamp = message.header.stamp
-            pending[index].append((stamp.sec, stamp.nanosec, message.wrench.force.z))
-        return on_force
+    def input_lost(self, index):
+        """Force messages of axle ``index`` (0-based) never received (sequence numbers)."""
+        return self._forces.loss[index].lost
 
     def _on_diagnostics(self, message):
         for status in message.status:
@@ -477,10 +492,9 @@ class ForceMonitor(Node):
                 continue
             self._pending[index] = []
             received_any = True
-            table = np.array(chunk, dtype=float)
-            stamps_ns = (table[:, 0].astype(np.int64) * NANOSECONDS_PER_SECOND
-                         + table[:, 1].astype(np.int64))
-            forces = table[:, 2]
+            stamps_ns = np.fromiter((row[0] for row in chunk), dtype=np.int64,
+                                    count=len(chunk))
+            forces = np.fromiter((row[1] for row in chunk), dtype=float, count=len(chunk))
             finite = np.isfinite(forces)
             try:
                 tracker.update(stamps_ns[finite], forces[finite])
@@ -644,7 +658,8 @@ class ForceMonitor(Node):
             'spectra': self._spectra_published[index],
             'best_primary_damping_ratio': best_ratio,
             'speed_mps': speed_mps,
-            'matched_publishers': self._force_subscriptions[index].get_publisher_count(),
+            'input_lost': self.input_lost(index),
+            'matched_publishers': self._forces.publisher_count(index),
         }
         if tracker.spectrum_error:
             values['spectrum_error'] = tracker.spectrum_error
@@ -658,20 +673,26 @@ class ForceMonitor(Node):
         gaps = max(tracker.gaps for tracker in trackers)
         lost = sum(tracker.lost_samples for tracker in trackers)
         restarts = max(tracker.restarts for tracker in trackers)
-        since_s, received_before, gaps_before, lost_before, restarts_before = self._last_report
-        self._last_report = (now_s, received, gaps, lost, restarts)
+        input_lost = sum(self.input_lost(index) for index in range(len(trackers)))
+        (since_s, received_before, gaps_before, lost_before, restarts_before,
+         input_lost_before) = self._last_report
+        self._last_report = (now_s, received, gaps, lost, restarts, input_lost)
         rate_hz = (received - received_before) / len(trackers) / max(now_s - since_s, 1e-9)
         silent_s = math.inf if self._last_receive_s is None else now_s - self._last_receive_s
         stale = silent_s > self._value('stale_timeout_s')
         reasons = []
         # Topics with a matched writer: tells "no publisher (yet)" from "a silent publisher".
-        matched_topics = sum(1 for subscription in self._force_subscriptions
-                             if subscription.get_publisher_count() >= 1)
+        matched_topics = sum(1 for index in range(len(FORCE_TOPICS))
+                             if self._forces.publisher_count(index) >= 1)
         if self._last_receive_s is None:
             reasons.append(f'stale input (no force message yet; {matched_topics} of '
                            f'{len(FORCE_TOPICS)} force topics matched)')
         elif stale:
             reasons.append(f'stale input (no force message for {silent_s:.1f} s)')
+        if input_lost > input_lost_before:
+            # Missed by this monitor (transport), not missing from the dynamics node's output.
+            reasons.append(f'input overrun: {input_lost - input_lost_before} force messages '
+                           'lost')
         if gaps > gaps_before:
             reasons.append(f'{gaps - gaps_before} gap(s)')
         if lost > lost_before:
@@ -685,6 +706,8 @@ class ForceMonitor(Node):
             'received': received,
             'gaps': gaps,
             'lost_samples': lost,
+            'input_lost': input_lost,
+            'malformed_inputs': self.malformed_inputs,
             'period_changes': max(tracker.period_changes for tracker in trackers),
             'repeats': sum(tracker.repeats for tracker in trackers),
             'restarts': restarts,
@@ -723,6 +746,7 @@ class ForceMonitor(Node):
     def destroy_node(self):
         """Stop the prediction worker (without waiting for a running job), then the node."""
         self._worker.shutdown(wait=False, cancel_futures=True)
+        self._forces.destroy()
         return super().destroy_node()
 
 

@@ -44,7 +44,8 @@ from rclpy.parameter import Parameter
 
 # The profile and its stamps live in the model layer, shared with `vt-dynamics make-profile`.
 from vt_dynamics.model.profile_source import build_profile, build_schedule, relative_stamps_ns
-from vt_dynamics.nodes.conversions import NANOSECONDS_PER_SECOND, qos_profile
+from vt_dynamics.nodes.conversions import NANOSECONDS_PER_SECOND
+from vt_dynamics.nodes.streams import publish_until_sent, stream_qos
 
 OUTPUT_TOPIC = 'track/irregularity'
 #: Rate of the pacing timer [Hz]; each tick publishes all due samples.
@@ -78,6 +79,9 @@ _PARAMETERS = {
     'exit_when_done': (False, 'exit (code 0) at the end of the profile instead of idling'),
     'output_reliability': ('reliable', "QoS reliability: 'reliable' or 'best_effort'"),
     'output_depth': (1000, 'QoS keep-last depth [messages]'),
+    'output_history': ('keep_last', "QoS history: 'keep_last' or 'keep_all' (lossless: "
+                       'publishing waits for the slowest keep_all reader; the pace then '
+                       'falls behind time_scale, never a sample is skipped)'),
 }
 
 
@@ -140,7 +144,11 @@ class IrregularitySource(Node):
         self._message.header.frame_id = 'track'
         self._publisher = self.create_publisher(
             PointStamped, OUTPUT_TOPIC,
-            qos_profile(value('output_reliability'), value('output_depth'), 'output'))
+            stream_qos(value('output_reliability'), value('output_depth'),
+                       value('output_history'), 'output'))
+        self._lossless = value('output_history') == 'keep_all'
+        #: Publishes retried because a keep_all reader held us back.
+        self.output_retries = 0
         self._timer = self.create_timer(1.0 / PACING_RATE_HZ, self._on_tick)
         self.get_logger().info(
             f'profile of {len(self._chainage)} samples, chainage {chainage[0]:.2f} .. '
@@ -183,7 +191,15 @@ class IrregularitySource(Node):
             stamp.sec, stamp.nanosec = stamps[index]
             point.x = chainage[index]
             point.z = z_up[index]
-            publish(message)
+            if self._lossless:
+                retries = publish_until_sent(self._publisher, message, self.context.ok)
+                if retries < 0:
+                    return
+                self.output_retries += retries
+            else:
+                publish(message)
+            # Counted per sample: a shutdown while held back resumes nowhere, loses nothing.
+            self._next = index + 1
         self._next = max(self._next, due)
         if self._next >= len(chainage):
             self._finish()
