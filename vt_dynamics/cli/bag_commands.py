@@ -9,7 +9,6 @@ bag in place that stays readable even when the recorder is killed (see
 receive time (system clock, ns), as rosbag2 does; header stamps are kept inside the messages.
 """
 
-import queue
 import shutil
 import signal
 import sys
@@ -54,6 +53,10 @@ def register(subparsers):
                         default='reliable', help='publisher reliability (default reliable)')
     replay.add_argument('--qos-depth', type=int, default=1000,
                         help='publisher history depth (default 1000)')
+    replay.add_argument('--flow-control', action='store_true',
+                        help='lossless: keep-all reliable publishers that wait for the slowest '
+                             'keep-all subscriber; --rate becomes an upper bound and the '
+                             'summary says which rate was reached'),
     replay.add_argument('--wait-subscribers', type=int, default=0, metavar='N',
                         help='before starting, wait until every topic (and /clock with '
                              '--clock) has N subscribers')
@@ -79,6 +82,12 @@ def register(subparsers):
                         help='report requested topics not seen after S seconds (default 10)')
     record.add_argument('--overwrite', action='store_true',
                         help='replace an existing output folder')
+    record.add_argument('--qos-history', choices=('keep_last', 'keep_all'), default='keep_last',
+                        help='subscription history: keep_last (default; messages missed are '
+                             'counted per topic) or keep_all (lossless with keep-all '
+                             'publishers: they are held back instead)')
+    record.add_argument('--qos-depth', type=int, default=1000,
+                        help='keep-last depth of the subscriptions (default 1000)')
     record.set_defaults(func=run_record)
 
 
@@ -133,19 +142,23 @@ def run_replay(args):
         raise BagError(f'bag {args.bag!r} has no messages')
 
     from builtin_interfaces.msg import Time
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.qos import ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
 
     from vt_dynamics.testing.probe import message_class
 
-    reliability = (ReliabilityPolicy.RELIABLE if args.qos_reliability == 'reliable'
-                   else ReliabilityPolicy.BEST_EFFORT)
-    qos = QoSProfile(depth=args.qos_depth, reliability=reliability)
+    from vt_dynamics.nodes.streams import stream_qos
+    if args.flow_control and args.qos_reliability != 'reliable':
+        raise CliError('--flow-control needs --qos-reliability reliable')
+    qos = stream_qos(args.qos_reliability, args.qos_depth,
+                     'keep_all' if args.flow_control else 'keep_last', 'qos')
+    reliability = qos.reliability
     context = _ros_context()
     node = None
     counts = dict.fromkeys(selected, 0)
     # first/last: wall times of the start and of the last publish, for the summary line.
-    progress = {'wall': time.monotonic(), 'count': 0, 'first': None, 'last': None}
+    progress = {'wall': time.monotonic(), 'count': 0, 'first': None, 'last': None,
+                'bag_span_ns': 0, 'retries': 0}
     try:
         import rclpy
         node = rclpy.create_node('vt_dynamics_replay', context=context)
@@ -173,7 +186,12 @@ def run_replay(args):
         context.try_shutdown()
     total = sum(counts.values())
     span_s = 0.0 if progress['last'] is None else progress['last'] - progress['first']
-    print(f'replay: published {total} messages in {span_s:.3f} s: '
+    bag_span_s = progress['bag_span_ns'] * 1e-9
+    reached = f'{bag_span_s / span_s:.2f}x' if span_s > 0 else 'n/a'
+    print(f'replay: published {total} messages in {span_s:.3f} s ({bag_span_s:.3f} s of bag '
+          f'time: {reached} real time reached, {args.rate:g}x requested'
+          + (', flow-controlled, ' + f"{progress['retries']} publishes held back"
+             if args.flow_control else '') + '): '
           + ', '.join(f'{topic}: {count}' for topic, count in counts.items()))
     return 0
 
@@ -219,6 +237,8 @@ def _replay_once(args, start_ns, topics, publishers, clock_publisher, clock_clas
         progress['first'] = t0_wall
     t0_bag = None
     last_clock_wall = -1.0
+    progress['previous_bag_ns'] = None
+    from vt_dynamics.nodes.streams import publish_until_sent
 
     def publish_clock(bag_ns):
         clock_publisher.publish(clock_class(clock=_ns_to_time_msg(time_class, bag_ns)))
@@ -241,7 +261,16 @@ def _replay_once(args, start_ns, topics, publishers, clock_publisher, clock_clas
             return False
         if clock_publisher is not None:
             publish_clock(bag_ns)
-        publishers[topic].publish(data)
+        if args.flow_control:
+            retries = publish_until_sent(publishers[topic], data,
+                                         lambda: not stop_event.is_set())
+            if retries < 0:
+                return False
+            progress['retries'] += retries
+        else:
+            publishers[topic].publish(data)
+        progress['bag_span_ns'] += bag_ns - (progress.get('previous_bag_ns') or bag_ns)
+        progress['previous_bag_ns'] = bag_ns
         counts[topic] += 1
         progress['count'] += 1
         now = time.monotonic()
@@ -282,18 +311,21 @@ def _rosbags_qos(profile):
 
 
 class _Recorder:
-    """Graph discovery and raw subscriptions feeding a queue drained by the main thread."""
+    """Graph discovery and raw subscriptions, taken in bulk with their sequence numbers."""
 
-    def __init__(self, node, writer, patterns):
+    def __init__(self, node, writer, patterns, history, depth):
+        from vt_dynamics.nodes.streams import StreamReader
         self.node = node
         self.writer = writer
         self.patterns = patterns
-        self.received = queue.SimpleQueue()
+        self.history = history
+        self.depth = depth
+        self.reader = StreamReader(node)
         self.subscriptions = {}
         self.skipped = set()
 
     def discover(self):
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
         from vt_dynamics.testing.probe import message_class
 
@@ -314,29 +346,33 @@ class _Recorder:
             offered = [info.qos_profile for info in publishers]
             reliable = all(p.reliability == ReliabilityPolicy.RELIABLE for p in offered)
             transient = all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in offered)
+            # keep_all only towards reliable writers: a best-effort one cannot be held back.
+            keep_all = self.history == 'keep_all' and reliable
             qos = QoSProfile(
-                depth=1000,
+                depth=self.depth,
+                history=HistoryPolicy.KEEP_ALL if keep_all else HistoryPolicy.KEEP_LAST,
                 reliability=ReliabilityPolicy.RELIABLE if reliable
                 else ReliabilityPolicy.BEST_EFFORT,
                 durability=DurabilityPolicy.TRANSIENT_LOCAL if transient
                 else DurabilityPolicy.VOLATILE)
             self.writer.add_topic(topic, types[0], [_rosbags_qos(p) for p in offered])
-            received = self.received
+            self.subscriptions[topic] = self.reader.add(message_class(types[0]), topic, qos)
+            print(f'record: recording {topic} ({types[0]}, '
+                  f'{"keep_all" if keep_all else "keep_last"})', file=sys.stderr, flush=True)
 
-            def on_message(data, topic=topic):
-                received.put((topic, time.time_ns(), data))
+    def take(self, timeout_s, limit=4096):
+        """Wait up to ``timeout_s``; write what is ready (receive time as bag time)."""
+        reader, write = self.reader, self.writer.write_raw
+        topics = reader.topics
+        for index in reader.wait(timeout_s):
+            topic = topics[index]
+            for data, _lost in reader.take(index, limit):
+                write(topic, time.time_ns(), data)
 
-            self.subscriptions[topic] = self.node.create_subscription(
-                message_class(types[0]), topic, on_message, qos, raw=True)
-            print(f'record: recording {topic} ({types[0]})', file=sys.stderr, flush=True)
-
-    def drain(self):
-        while True:
-            try:
-                topic, stamp_ns, data = self.received.get_nowait()
-            except queue.Empty:
-                return
-            self.writer.write_raw(topic, stamp_ns, data)
+    def lost(self):
+        """Return ``{topic: messages never received}`` (DDS sequence numbers)."""
+        return {topic: self.reader.loss[index].lost
+                for topic, index in self.subscriptions.items()}
 
 
 def run_record(args):
@@ -345,6 +381,8 @@ def run_record(args):
     out = Path(args.out)
     if args.duration is not None and not args.duration > 0:
         raise CliError(f'--duration must be > 0 s, got {args.duration!r}')
+    if args.qos_depth < 1:
+        raise CliError(f'--qos-depth must be >= 1, got {args.qos_depth!r}')
     if out.exists() or out.is_symlink():
         if not args.overwrite:
             raise CliError(f'output {str(out)!r} exists (use --overwrite)')
@@ -357,16 +395,12 @@ def run_record(args):
     writer = RecordingWriter(out, storage=args.storage)
 
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
 
     patterns = list(args.topics) if args.topics else list(CONTRACT_TOPICS)
     context = _ros_context()
     node = rclpy.create_node('vt_dynamics_record', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    spinner = threading.Thread(target=_spin_quietly, args=(executor,), daemon=True)
-    spinner.start()
-    recorder = _Recorder(node, writer, patterns)
+    # No executor: the node serves no callbacks; the recorder takes its samples itself.
+    recorder = _Recorder(node, writer, patterns, args.qos_history, args.qos_depth)
     started = time.monotonic()
     reported_missing = False
     try:
@@ -382,33 +416,38 @@ def run_record(args):
                 if not reported_missing and now - started >= args.discovery_timeout:
                     _report_missing(args.topics, recorder)
                     reported_missing = True
-                recorder.drain()
+                recorder.take(0.01)
                 if now - last_flush >= FLUSH_PERIOD_S:
+                    writer.set_custom_data(_loss_custom_data(recorder.lost()))
                     writer.flush()
                     last_flush = now
-                stop.event.wait(0.01)
-        for subscription in list(recorder.subscriptions.values()):
-            node.destroy_subscription(subscription)
-        recorder.drain()
+        # What already arrived is written before the subscriptions go.
+        recorder.take(0.0)
+        lost = recorder.lost()
+        writer.set_custom_data(_loss_custom_data(lost))
+        recorder.reader.destroy()
     finally:
-        executor.shutdown(timeout_sec=2.0)
         node.destroy_node()
         context.try_shutdown()
         writer.close()
     counts = writer.counts()
-    print(f'record: wrote {sum(counts.values())} messages to {out}: '
-          + (', '.join(f'{topic}: {count}' for topic, count in counts.items()) or 'no topics'))
+    total_lost = sum(lost.values())
+    print(f'record: wrote {sum(counts.values())} messages to {out}, lost {total_lost}: '
+          + (', '.join(f'{topic}: {count}' + (f' (lost {lost[topic]})' if lost.get(topic)
+                                                else '')
+                       for topic, count in counts.items()) or 'no topics'))
     return 0
+
+
+def _loss_custom_data(lost):
+    """Bag metadata ``custom_data`` (strings only, as rosbag2 has it) with the loss counts."""
+    data = {'vt_dynamics.lost_messages': str(sum(lost.values()))}
+    data.update({f'vt_dynamics.lost_messages.{topic}': str(count)
+                 for topic, count in lost.items()})
+    return data
 
 
 def _report_missing(requested, recorder):
     for pattern in requested or ():
         if not any(_selected(topic, [pattern]) for topic in recorder.subscriptions):
             print(f'record: warning: no publisher of {pattern} seen yet', file=sys.stderr)
-
-
-def _spin_quietly(executor):
-    try:
-        executor.spin()
-    except Exception:  # noqa: B902 - the context is shut down while spinning at exit
-        pass

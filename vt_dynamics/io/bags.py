@@ -522,6 +522,11 @@ class RecordingWriter:
         """Return whether ``topic`` is registered."""
         return topic in self._connections
 
+    def set_custom_data(self, custom_data):
+        """Set ``custom_data`` of ``metadata.yaml`` (``{str: str}``), written at each flush."""
+        for key, value in custom_data.items():
+            self._writer.set_custom_data(str(key), str(value))
+
     def write_raw(self, topic, stamp_ns, data):
         """
         Write serialized ``data`` at bag time ``stamp_ns`` [ns].
@@ -588,7 +593,7 @@ class RecordingWriter:
                        'starting_time': {'nanoseconds_since_epoch': start},
                        'duration': {'nanoseconds': duration},
                        'message_count': count}],
-            'custom_data': None,
+            'custom_data': writer.custom_data or None,
             'ros_distro': 'rosbags',
         }}
         stream = io.StringIO()
