@@ -9,7 +9,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
 export MPLBACKEND ?= Agg
 
-.PHONY: venv demo test test-all lint study bench soak colcon-test clean
+.PHONY: venv demo test test-busy test-all lint study bench clean
 
 venv: $(STAMP)
 
@@ -24,6 +24,11 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q test $(ARGS)
+
+# The suite with one core kept busy by a busy loop, as on a shared CI machine.
+test-busy: $(STAMP)
+	@bash -c 'while :; do :; done' & busy=$$!; \
+	$(MAKE) test; status=$$?; kill $$busy; exit $$status
 
 # Everything, including the long soak and the colcon build.
 test-all: $(STAMP)

@@ -12,6 +12,9 @@ signal at 100 Hz, so its mean square is an unbiased estimate of the same mean sq
 ~8000-29000 samples per axle its scatter stays far below 2 %). The decimated stream must be
 complete: stamps exactly t0 + k * 10 dt with no k missing, and the node must have accepted
 every input sample (so no input was dropped either).
+
+The source -> node hop is flow-controlled (keep-all on both ends), so a busy machine slows
+the feed instead of dropping input: the test needs no pacing margin to stay sound under load.
 """
 
 import time
@@ -22,7 +25,7 @@ import numpy as np
 import pytest
 import rclpy
 from rclpy.experimental import EventsExecutor
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from vt_dynamics.model.frequency import sigma_q
 from vt_dynamics.model.parameters import VehicleTrackParameters
@@ -35,10 +38,9 @@ SPACING_M = 0.25
 DECIMATION = 10
 PERIOD_NS = 1_000_000
 TRANSIENT_S = 5.0
-#: Pace of the source (simulated seconds per wall second): the node's work grows with both the
-#: output steps (1 kHz of simulated time) and the input samples, and measured it keeps up with
-#: 8000 steps/s and 2200 samples/s, but fell behind and lost input at 2670 samples/s (300 km/h
-#: at 8x) and at 13x. Each speed runs at the faster pace both limits allow.
+#: Requested pace of the source (simulated seconds per wall second); with keep-all on the
+#: source -> node hop the node holds the source back when it cannot keep up, so this is an
+#: upper bound, not a margin to respect.
 MAX_TIME_SCALE = 8.0
 MAX_SAMPLE_RATE_HZ = 2000.0
 QUEUE_DEPTH = 1000
@@ -56,7 +58,9 @@ class ForceCollector:
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node('vt_e2e_probe', context=self.context)
-        qos = QoSProfile(depth=QUEUE_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
+        # Keep-all: the node waits for this collector rather than dropping forces for it.
+        qos = QoSProfile(depth=QUEUE_DEPTH, history=HistoryPolicy.KEEP_ALL,
+                         reliability=ReliabilityPolicy.RELIABLE)
         self.received = [[] for _ in range(4)]
         self.subscriptions = [
             self.node.create_subscription(WrenchStamped, f'/wheel_force/axle_{axle + 1}',
@@ -102,7 +106,7 @@ def test_published_force_rms_matches_sigma_q(start_node, ros_env, speed_kmh):
     try:
         node = start_node('dynamics_node', params={
             'publish_decimation': DECIMATION, 'diagnostics_period_s': 0.5,
-            'input_depth': QUEUE_DEPTH, 'output_depth': QUEUE_DEPTH})
+            'input_history': 'keep_all', 'output_history': 'keep_all'})
         node.wait_for_log('ready: ', timeout_s=30.0)
         assert collector.spin_until(
             lambda: all(s.get_publisher_count() >= 1 for s in collector.subscriptions),
@@ -111,7 +115,7 @@ def test_published_force_rms_matches_sigma_q(start_node, ros_env, speed_kmh):
         source = start_node('irregularity_source', params={
             'track': 'low', 'spacing_m': SPACING_M, 'length_m': LENGTH_M,
             'speed_mps': speed_mps, 'stamp_origin_s': 1000.0, 'time_scale': time_scale,
-            'wait_for_subscribers': 1, 'exit_when_done': True, 'output_depth': QUEUE_DEPTH})
+            'wait_for_subscribers': 1, 'exit_when_done': True, 'output_history': 'keep_all'})
         travel_s = LENGTH_M / speed_mps
         assert collector.spin_until(lambda: source.process.poll() is not None,
                                     timeout_s=travel_s / time_scale + 60.0)

@@ -32,6 +32,10 @@ class SequenceLossCounter:
         How many times a number skipped ahead (one event may lose many samples).
     streams_started : int
         Writers seen (a restarted publisher is a new writer).
+    missed_at_start : int
+        Numbers below the first one received from each writer (sum over writers): samples
+        published before this subscription matched (a late joiner), or lost before the
+        first one arrived. Kept apart from ``lost`` because the two cannot be told apart.
     duplicates : int
         Numbers seen twice in one stream (never expected from DDS; counted, not lost).
 
@@ -44,6 +48,7 @@ class SequenceLossCounter:
         self.loss_events = 0
         self.streams_started = 0
         self.duplicates = 0
+        self.missed_at_start = 0
 
     def observe(self, sequence_number):
         """
@@ -73,9 +78,9 @@ class SequenceLossCounter:
                 self.duplicates += 1
                 return 0
         if best < 0:
-            # A new writer; numbering starts at 1, so anything before this one was lost
-            # only if the stream began after we subscribed (not knowable): count nothing.
+            # A new writer; its numbering starts at 1.
             self.streams_started += 1
+            self.missed_at_start += sequence_number - 1
             last.append(sequence_number)
             if len(last) > MAX_STREAMS:
                 del last[0]
@@ -91,4 +96,5 @@ class SequenceLossCounter:
     def as_dict(self):
         """Return the counters as ``{name: int}`` (for diagnostics and summaries)."""
         return {'received': self.received, 'lost': self.lost,
-                'loss_events': self.loss_events, 'publishers_seen': self.streams_started}
+                'loss_events': self.loss_events, 'missed_at_start': self.missed_at_start,
+                'publishers_seen': self.streams_started}

@@ -371,7 +371,9 @@ class _Recorder:
 
     def lost(self):
         """Return ``{topic: messages never received}`` (DDS sequence numbers)."""
-        return {topic: self.reader.loss[index].lost
+        # Losses before a writer's first sample count too: record waits for nothing, so
+        # a writer that started before it matched shows here (as rosbag2 would miss them).
+        return {topic: self.reader.loss[index].lost + self.reader.loss[index].missed_at_start
                 for topic, index in self.subscriptions.items()}
 
 

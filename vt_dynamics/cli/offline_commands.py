@@ -59,7 +59,8 @@ def _run_process(args):
     started = time.perf_counter()
     report = process_bag(args.in_bag, args.out_bag, params, rate_hz=args.rate_hz,
                          topic=args.topic, storage=args.storage, overwrite=args.overwrite,
-                         csv_path=args.csv, limits=limits, progress=Progress('process'))
+                         csv_path=args.csv, limits=limits, progress=Progress('process'),
+                         batch=args.batch)
     elapsed = time.perf_counter() - started
     rejected = ', '.join(f'{kind} {count}' for kind, count in report.rejected.items()) or 'none'
     print(f'processed {report.samples} samples ({report.accepted} accepted; rejected/events: '
@@ -138,6 +139,10 @@ def register(subparsers):
     process.add_argument('--max-speed-mps', type=float, default=limits.max_speed_mps)
     process.add_argument('--max-gap-m', type=float, default=limits.max_gap_m)
     process.add_argument('--max-gap-s', type=float, default=limits.max_gap_s)
+    process.add_argument('--batch', action='store_true',
+                         help='vectorised engine path: about twice as fast, equal to the live '
+                              "node's forces within 1e-8 N (default: the node's per-sample "
+                              'path, equal bit for bit)')
     process.set_defaults(func=_run_process)
 
     make = subparsers.add_parser(

@@ -86,9 +86,14 @@ class ProcessReport:
 
 
 def compute_forces(stamps_ns, chainage_m, z_up_m, params, rate_hz=1000.0, limits=None,
-                   progress=None):
+                   progress=None, batch=False):
     """
     Run the streaming engine over a whole recorded profile.
+
+    By default the samples are fed one at a time through the node's own call
+    (:meth:`StreamingEngine.push_sample`), so the forces equal the live node's bit for bit
+    (about 40 us per sample). ``batch=True`` feeds chunks through the vectorised path: about
+    twice as fast, equal to the live forces within 1e-8 N (round-off of the other grouping).
 
     Parameters
     ----------
@@ -102,6 +107,8 @@ def compute_forces(stamps_ns, chainage_m, z_up_m, params, rate_hz=1000.0, limits
         Plausibility limits (default: the node's defaults).
     progress : callable, optional
         Called with (samples done, samples total).
+    batch : bool
+        Use the vectorised batch path instead of the live one.
 
     Returns
     -------
@@ -120,9 +127,19 @@ def compute_forces(stamps_ns, chainage_m, z_up_m, params, rate_hz=1000.0, limits
     started = time.perf_counter()
     for start in range(0, total, PROCESS_CHUNK_SAMPLES):
         stop = min(total, start + PROCESS_CHUNK_SAMPLES)
-        output = engine.push(stamps_ns[start:stop], chainage_m[start:stop], z_up_m[start:stop])
-        out_stamps.append(output.stamps_ns)
-        out_forces.append(output.forces_n)
+        if batch:
+            output = engine.push(stamps_ns[start:stop], chainage_m[start:stop],
+                                 z_up_m[start:stop])
+            out_stamps.append(output.stamps_ns)
+            out_forces.append(output.forces_n)
+        else:
+            push_sample = engine.push_sample
+            for sample in zip(stamps_ns[start:stop].tolist(), chainage_m[start:stop].tolist(),
+                              z_up_m[start:stop].tolist()):
+                output = push_sample(*sample)
+                if output.stamps_ns.size:
+                    out_stamps.append(output.stamps_ns)
+                    out_forces.append(output.forces_n)
         if progress is not None:
             progress(stop, total)
     engine.stepping_s = time.perf_counter() - started
@@ -132,7 +149,8 @@ def compute_forces(stamps_ns, chainage_m, z_up_m, params, rate_hz=1000.0, limits
 
 
 def process_bag(in_bag, out_bag, params, rate_hz=1000.0, topic=IRREGULARITY_TOPIC,
-                storage='mcap', overwrite=False, csv_path=None, limits=None, progress=None):
+                storage='mcap', overwrite=False, csv_path=None, limits=None, progress=None,
+                batch=False):
     """
     Read irregularity samples from ``in_bag``, compute forces, write ``out_bag`` (and a CSV).
 
@@ -152,7 +170,7 @@ def process_bag(in_bag, out_bag, params, rate_hz=1000.0, topic=IRREGULARITY_TOPI
             raise BagError(f'output {str(output)!r} exists (use --overwrite)')
     stamps, chainage, z_up = read_irregularity(in_bag, topic)
     forces_stamps, forces, engine = compute_forces(stamps, chainage, z_up, params, rate_hz,
-                                                   limits, progress)
+                                                   limits, progress, batch)
     with BagWriter(out_bag, storage=storage, overwrite=overwrite) as bag:
         bag.add_topic(topic, IRREGULARITY_TYPE)
         for _, _, bag_time_ns, data in iter_raw_messages(in_bag, topics=[topic]):

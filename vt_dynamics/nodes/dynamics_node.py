@@ -417,6 +417,7 @@ class DynamicsNode(Node):
         values.update(counts)
         values['input_loss_events'] = engine.input_loss_events
         values['input_received'] = self._input.loss[0].received
+        values['input_missed_at_start'] = self._input.loss[0].missed_at_start
         values['malformed_inputs'] = self.malformed_inputs
         values['output_retries'] = self.output_retries
         values['state_faults'] = self.state_faults

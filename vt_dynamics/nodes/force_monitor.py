@@ -652,6 +652,7 @@ class ForceMonitor(Node):
             'window_max_total_force_n': q0 + window_max_dq,
             'static_wheel_load_n': q0,
             'samples': tracker.run.count,
+            'received': tracker.received,
             'gaps': tracker.gaps,
             'lost_samples': tracker.lost_samples,
             'restarts': tracker.restarts,
@@ -659,6 +660,7 @@ class ForceMonitor(Node):
             'best_primary_damping_ratio': best_ratio,
             'speed_mps': speed_mps,
             'input_lost': self.input_lost(index),
+            'input_missed_at_start': self._forces.loss[index].missed_at_start,
             'matched_publishers': self._forces.publisher_count(index),
         }
         if tracker.spectrum_error:

@@ -1,0 +1,155 @@
+"""
+The bag chain, run for real: ``replay`` -> ``dynamics_node`` -> ``record`` over DDS.
+
+Used by the lossless / lossy tests and by ``benchmarks/bench_lossless.py``: one bag is
+replayed (timed or flow-controlled) into a dynamics node whose forces are recorded, and the
+run is summarised with every component's own counts (the replay's and record's summary
+lines, the node's last diagnostics) next to what is in the recorded bag.
+"""
+
+from dataclasses import dataclass, field
+import re
+import time
+
+import yaml
+
+from vt_dynamics.testing.measure import latest_status_values
+from vt_dynamics.testing.node_process import NodeProcess
+
+#: Topics the chain records (the defaults of ``vt-dynamics record`` less /diagnostics).
+FORCE_TOPICS = tuple(f'/wheel_force/axle_{axle}' for axle in range(1, 5))
+NODE_STATUS = 'dynamics_node: input stream'
+
+
+@dataclass
+class ChainRun:
+    """What one chain run reported and recorded."""
+
+    replay_log: str
+    record_log: str
+    node_values: dict
+    replay_wall_s: float
+    reached_rate: float
+    record_lost: dict = field(default_factory=dict)
+    recorded_counts: dict = field(default_factory=dict)
+    published_steps: int = 0
+    monitor_values: list = field(default_factory=list)
+
+
+def _recorded_counts(bag):
+    """Message counts per topic from the recorder's metadata.yaml (rewritten twice a second)."""
+    try:
+        text = (bag / 'metadata.yaml').read_text(encoding='utf-8')
+    except OSError:
+        return {}
+    info = yaml.safe_load(text)['rosbag2_bagfile_information']
+    return {entry['topic_metadata']['name']: entry['message_count']
+            for entry in info['topics_with_message_count']}
+
+
+def parse_record_lost(log_text):
+    """Return ``{topic: lost}`` from record's summary line (topics without loss: 0)."""
+    line = [line for line in log_text.splitlines() if line.startswith('record: wrote ')][-1]
+    counts = {}
+    for topic, count, lost in re.findall(r'(/[\w/]+): (\d+)(?: \(lost (\d+)\))?', line):
+        counts[topic] = int(lost or 0)
+    return counts
+
+
+def run_chain(probe, ros_env, bag, out_bag, rate, flow_control, log_dir, node_params=None,
+              record_args=(), monitor_params=None, timeout_s=600.0):
+    """
+    Replay ``bag`` into a dynamics node and record its forces into ``out_bag``.
+
+    Parameters
+    ----------
+    probe : RosProbe
+        On the domain of ``ros_env``; collects /diagnostics.
+    flow_control : bool
+        Keep-all on every hop (replay ``--flow-control``, node input and output, record
+        ``--qos-history keep_all``); otherwise the timed, keep-last defaults.
+    node_params : dict, optional
+        Extra dynamics-node parameters.
+    record_args : sequence of str
+        Extra ``record`` options (given after the chain's own, so they override them).
+    monitor_params : dict, optional
+        Also run a ``force_monitor`` with these parameters; its last axle statuses are
+        returned in ``ChainRun.monitor_values``.
+
+    Returns
+    -------
+    ChainRun
+
+    """
+    history = 'keep_all' if flow_control else 'keep_last'
+    params = {'input_history': history, 'output_history': history,
+              'diagnostics_period_s': 0.5}
+    params.update(node_params or {})
+    diagnostics = probe.collect('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray')
+    processes = []
+
+    def start(name, *args, **kwargs):
+        process = NodeProcess(name, list(args), env=ros_env,
+                              log_path=log_dir / f'{name}-{len(processes)}.log', **kwargs)
+        processes.append(process)
+        return process.start()
+
+    try:
+        node = start('dynamics_node', params=params)
+        node.wait_for_log('ready: ', timeout_s=60.0)
+        record = start('vt-dynamics', 'record', str(out_bag), '--topics', *FORCE_TOPICS,
+                       '--qos-history', history, *record_args)
+        if monitor_params is not None:
+            monitor = start('force_monitor', params=dict(monitor_params))
+            monitor.wait_for_log('ready: ', timeout_s=60.0)
+        # The node's writers must have matched the recorder before the replay starts.
+        if not probe.wait_until(lambda: int((latest_status_values(
+                diagnostics.messages(), NODE_STATUS) or {}).get('output_subscribers', 0))
+                >= 1 and set(FORCE_TOPICS) <= set(_recorded_counts(out_bag)), timeout_s=60.0):
+            raise TimeoutError('recorder did not match the dynamics node: '
+                               + record.log_text()[-500:])
+        replay_args = ['replay', str(bag), '--rate', repr(float(rate)),
+                       '--wait-subscribers', '1']
+        if flow_control:
+            replay_args.append('--flow-control')
+        started = time.monotonic()
+        replay = start('vt-dynamics', *replay_args)
+        if replay.wait(timeout_s=timeout_s) != 0:
+            raise RuntimeError('replay failed: ' + replay.log_text()[-500:])
+        replay_wall_s = time.monotonic() - started
+
+        def settled():
+            values = latest_status_values(diagnostics.messages(), NODE_STATUS) or {}
+            steps = int(values.get('published_steps', -1))
+            counts = _recorded_counts(out_bag)
+            return steps > 0 and all(counts.get(topic) == steps for topic in FORCE_TOPICS) \
+                and monitor_settled(steps)
+
+        def monitor_settled(steps):
+            if monitor_params is None:
+                return True
+            axles = [latest_status_values(diagnostics.messages(), f'force_monitor: axle {axle}')
+                     or {} for axle in range(1, 5)]
+            return all(int(values.get('received', -1)) + int(values.get('input_lost', 0))
+                       == steps for values in axles)
+
+        # Lossless runs must settle exactly; lossy ones stop growing: give them a bound.
+        probe.wait_until(settled, timeout_s=120.0 if flow_control else 10.0)
+        time.sleep(1.0)
+        if record.stop(timeout_s=30.0) != 0:
+            raise RuntimeError('record failed: ' + record.log_text()[-500:])
+        node_values = latest_status_values(diagnostics.messages(), NODE_STATUS) or {}
+        reached = re.search(r'([0-9.]+)x real time reached', replay.log_text())
+        run = ChainRun(replay_log=replay.log_text(), record_log=record.log_text(),
+                       node_values=node_values, replay_wall_s=replay_wall_s,
+                       reached_rate=float(reached.group(1)) if reached else float('nan'))
+        run.record_lost = parse_record_lost(run.record_log)
+        run.recorded_counts = _recorded_counts(out_bag)
+        run.published_steps = int(node_values.get('published_steps', 0))
+        if monitor_params is not None:
+            run.monitor_values = [latest_status_values(
+                diagnostics.messages(), f'force_monitor: axle {axle}') for axle in range(1, 5)]
+        return run
+    finally:
+        for process in processes:
+            process.stop()
