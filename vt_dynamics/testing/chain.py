@@ -57,7 +57,8 @@ def parse_record_lost(log_text):
 
 
 def run_chain(probe, ros_env, bag, out_bag, rate, flow_control, log_dir, node_params=None,
-              record_args=(), monitor_params=None, timeout_s=600.0):
+              record_args=(), monitor_params=None, timeout_s=600.0, record=True,
+              launch=None, history_options=True):
     """
     Replay ``bag`` into a dynamics node and record its forces into ``out_bag``.
 
@@ -75,6 +76,13 @@ def run_chain(probe, ros_env, bag, out_bag, rate, flow_control, log_dir, node_pa
     monitor_params : dict, optional
         Also run a ``force_monitor`` with these parameters; its last axle statuses are
         returned in ``ChainRun.monitor_values``.
+    record : bool
+        Run the recorder (False: the dynamics node alone, its forces going nowhere).
+    launch : callable, optional
+        ``launch(executable, args, params, env, log_path)`` -> started NodeProcess, to run
+        another build of the package (the benchmark's baseline); default the installed one.
+    history_options : bool
+        Pass the history options (False for a build that predates them).
 
     Returns
     -------
@@ -82,32 +90,40 @@ def run_chain(probe, ros_env, bag, out_bag, rate, flow_control, log_dir, node_pa
 
     """
     history = 'keep_all' if flow_control else 'keep_last'
-    params = {'input_history': history, 'output_history': history,
-              'diagnostics_period_s': 0.5}
+    params = {'diagnostics_period_s': 0.5}
+    if history_options:
+        params.update(input_history=history, output_history=history)
     params.update(node_params or {})
     diagnostics = probe.collect('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray')
     processes = []
 
-    def start(name, *args, **kwargs):
-        process = NodeProcess(name, list(args), env=ros_env,
-                              log_path=log_dir / f'{name}-{len(processes)}.log', **kwargs)
+    def start(name, *args, params=None):
+        log_path = log_dir / f'{name}-{len(processes)}.log'
+        if launch is not None:
+            process = launch(name, list(args), params, ros_env, log_path)
+        else:
+            process = NodeProcess(name, list(args), env=ros_env, log_path=log_path,
+                                  params=params).start()
         processes.append(process)
-        return process.start()
+        return process
 
     try:
         node = start('dynamics_node', params=params)
         node.wait_for_log('ready: ', timeout_s=60.0)
-        record = start('vt-dynamics', 'record', str(out_bag), '--topics', *FORCE_TOPICS,
-                       '--qos-history', history, *record_args)
+        recorder = None
+        if record:
+            history_args = ['--qos-history', history] if history_options else []
+            recorder = start('vt-dynamics', 'record', str(out_bag), '--topics', *FORCE_TOPICS,
+                             *history_args, *record_args)
         if monitor_params is not None:
             monitor = start('force_monitor', params=dict(monitor_params))
             monitor.wait_for_log('ready: ', timeout_s=60.0)
         # The node's writers must have matched the recorder before the replay starts.
-        if not probe.wait_until(lambda: int((latest_status_values(
+        if record and not probe.wait_until(lambda: int((latest_status_values(
                 diagnostics.messages(), NODE_STATUS) or {}).get('output_subscribers', 0))
                 >= 1 and set(FORCE_TOPICS) <= set(_recorded_counts(out_bag)), timeout_s=60.0):
             raise TimeoutError('recorder did not match the dynamics node: '
-                               + record.log_text()[-500:])
+                               + recorder.log_text()[-500:])
         replay_args = ['replay', str(bag), '--rate', repr(float(rate)),
                        '--wait-subscribers', '1']
         if flow_control:
@@ -117,10 +133,15 @@ def run_chain(probe, ros_env, bag, out_bag, rate, flow_control, log_dir, node_pa
         if replay.wait(timeout_s=timeout_s) != 0:
             raise RuntimeError('replay failed: ' + replay.log_text()[-500:])
         replay_wall_s = time.monotonic() - started
+        n_published = sum(int(count) for count in re.findall(
+            r'/track/irregularity: (\d+)', replay.log_text()))
 
         def settled():
             values = latest_status_values(diagnostics.messages(), NODE_STATUS) or {}
             steps = int(values.get('published_steps', -1))
+            if not record:
+                return int(values.get('accepted', -1)) + int(values.get('input_lost', 0)) \
+                    + int(values.get('input_missed_at_start', 0)) >= n_published
             counts = _recorded_counts(out_bag)
             return steps > 0 and all(counts.get(topic) == steps for topic in FORCE_TOPICS) \
                 and monitor_settled(steps)
@@ -136,14 +157,16 @@ def run_chain(probe, ros_env, bag, out_bag, rate, flow_control, log_dir, node_pa
         # Lossless runs must settle exactly; lossy ones stop growing: give them a bound.
         probe.wait_until(settled, timeout_s=120.0 if flow_control else 10.0)
         time.sleep(1.0)
-        if record.stop(timeout_s=30.0) != 0:
-            raise RuntimeError('record failed: ' + record.log_text()[-500:])
+        if recorder is not None and recorder.stop(timeout_s=30.0) != 0:
+            raise RuntimeError('record failed: ' + recorder.log_text()[-500:])
         node_values = latest_status_values(diagnostics.messages(), NODE_STATUS) or {}
         reached = re.search(r'([0-9.]+)x real time reached', replay.log_text())
-        run = ChainRun(replay_log=replay.log_text(), record_log=record.log_text(),
+        run = ChainRun(replay_log=replay.log_text(),
+                       record_log=recorder.log_text() if recorder is not None else '',
                        node_values=node_values, replay_wall_s=replay_wall_s,
                        reached_rate=float(reached.group(1)) if reached else float('nan'))
-        run.record_lost = parse_record_lost(run.record_log)
+        if recorder is not None and history_options:
+            run.record_lost = parse_record_lost(run.record_log)
         run.recorded_counts = _recorded_counts(out_bag)
         run.published_steps = int(node_values.get('published_steps', 0))
         if monitor_params is not None:

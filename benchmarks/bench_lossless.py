@@ -1,0 +1,265 @@
+"""
+Benchmark of the lossless chain against the previous release's path, in the same run.
+
+The baseline is the package as of ``--baseline`` (a git commit, default the last one before
+the flow-control work), extracted with ``git archive`` into a temporary folder and run from
+there; the current build is the installed one. Both run the same bag and the same chains:
+
+1. ``replay --rate 4`` -> ``dynamics_node`` -> ``record`` (the default force topics): forces
+   recorded per axle, the loss each reports, and the largest difference from
+   ``vt-dynamics process`` of the bag. The current build runs flow-controlled (keep-all on
+   every hop); the baseline as it was (timed, keep-last: it had no other mode).
+2. The current build flow-controlled at 16x requested, with record: the rate reached.
+3. ``dynamics_node`` alone, replay at 12x: samples accepted of those sent (current:
+   flow-controlled; baseline: timed).
+4. Real time, source -> node -> monitor, 20 s: CPU of the node and of the monitor (% of one
+   core), and the node's input-to-output latency (``bench_dynamics_node``) for each build.
+
+Writes ``benchmarks/RESULTS_lossless.md`` (dated, machine described) and prints it.
+
+Usage::
+
+    python benchmarks/bench_lossless.py [--length-km 10] [--baseline 4a8d2db]
+"""
+
+import argparse
+import datetime
+import os
+from pathlib import Path
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+import psutil
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import bench_dynamics_node  # noqa: E402  (the latency probe, reused)
+
+from vt_dynamics.io.bags import read_forces, read_irregularity  # noqa: E402
+from vt_dynamics.testing.chain import run_chain  # noqa: E402
+from vt_dynamics.testing.node_process import NodeProcess  # noqa: E402
+from vt_dynamics.testing.probe import RosProbe  # noqa: E402
+from vt_dynamics.testing.ros_env import isolated_ros_env, use_localhost_discovery  # noqa: E402
+
+REPOSITORY = Path(__file__).resolve().parents[1]
+VT_DYNAMICS = str(Path(sys.executable).parent / 'vt-dynamics')
+#: The last commit before loss accounting and flow control.
+DEFAULT_BASELINE = '4a8d2db'
+EXECUTABLE_MODULES = {
+    'dynamics_node': 'vt_dynamics.nodes.dynamics_node',
+    'force_monitor': 'vt_dynamics.nodes.force_monitor',
+    'irregularity_source': 'vt_dynamics.nodes.irregularity_source',
+    'vt-dynamics': 'vt_dynamics.cli.main',
+}
+# Runs a module of another source tree: the editable install's import hook is removed so the
+# tree given first on sys.path is the one imported.
+_BASELINE_CODE = (
+    'import sys, runpy; '
+    "sys.meta_path[:] = [f for f in sys.meta_path if '__editable__' not in repr(f)]; "
+    'sys.path.insert(0, {tree!r}); sys.argv[0] = {module!r}; '
+    'runpy.run_module({module!r}, run_name="__main__")')
+
+
+def baseline_launcher(tree):
+    """Return a chain ``launch`` that runs the executables of the source ``tree``."""
+    def launch(executable, args, params, env, log_path):
+        code = _BASELINE_CODE.format(tree=str(tree), module=EXECUTABLE_MODULES[executable])
+        return NodeProcess(code=code, args=args, params=params, env=env,
+                           log_path=log_path).start()
+    return launch
+
+
+def extract_baseline(commit, folder):
+    """Extract ``commit`` of this repository into ``folder``; return the tree path."""
+    archive = subprocess.run(['git', '-C', str(REPOSITORY), 'archive', commit],
+                             check=True, capture_output=True).stdout
+    subprocess.run(['tar', '-x', '-C', str(folder)], input=archive, check=True)
+    return folder
+
+
+def forces_report(out_bag, reference):
+    """(recorded per axle, max |difference| [N] on common stamps, bit-exact?)."""
+    stamps, forces = read_forces(out_bag) if (out_bag / 'metadata.yaml').exists() else (
+        np.empty(0, np.int64), np.empty((0, 4)))
+    ref_stamps, ref_forces = reference
+    common, in_ref, in_run = np.intersect1d(ref_stamps, stamps, return_indices=True)
+    difference = float(np.max(np.abs(ref_forces[in_ref] - forces[in_run]))) if common.size \
+        else float('nan')
+    exact = stamps.size == ref_stamps.size and np.array_equal(stamps, ref_stamps) and \
+        np.array_equal(forces, ref_forces)
+    return int(stamps.size), difference, bool(exact)
+
+
+def cpu_at_real_time(env, launch, duration_s, history_options, log_dir):
+    """Source (1x) -> node -> monitor for ``duration_s``; CPU % of node and monitor."""
+    def start(executable, params, name):
+        if launch is not None:
+            return launch(executable, [], params, env, log_dir / f'{name}.log')
+        return NodeProcess(executable, params=params, env=env,
+                           log_path=log_dir / f'{name}.log').start()
+
+    history = {'input_history': 'keep_all', 'output_history': 'keep_all'} \
+        if history_options else {}
+    node = start('dynamics_node', dict(history), 'cpu-node')
+    monitor = start('force_monitor', {'speed_mps': 250.0 / 3.6}, 'cpu-monitor')
+    try:
+        node.wait_for_log('ready: ', timeout_s=60.0)
+        monitor.wait_for_log('ready: ', timeout_s=60.0)
+        source_params = {'length_m': 250.0 / 3.6 * (duration_s + 15.0), 'time_scale': 1.0,
+                         'wait_for_subscribers': 1}
+        if history_options:
+            source_params['output_history'] = 'keep_all'
+        source = start('irregularity_source', source_params, 'cpu-source')
+        # Past the start (coverage, the monitor's first prediction), then measure.
+        time.sleep(8.0)
+        processes = [psutil.Process(node.pid), psutil.Process(monitor.pid)]
+        before = [p.cpu_times() for p in processes]
+        started = time.monotonic()
+        time.sleep(duration_s)
+        after = [p.cpu_times() for p in processes]
+        wall_s = time.monotonic() - started
+        source.stop()
+        return [100.0 * ((a.user - b.user) + (a.system - b.system)) / wall_s
+                for a, b in zip(after, before)]
+    finally:
+        node.stop()
+        monitor.stop()
+
+
+def main(argv=None):
+    """Run every scenario for both builds; print and write the results table."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    parser.add_argument('--length-km', type=float, default=10.0)
+    parser.add_argument('--baseline', default=DEFAULT_BASELINE)
+    parser.add_argument('--cpu-duration', type=float, default=20.0)
+    parser.add_argument('--out', default=str(REPOSITORY / 'benchmarks' / 'RESULTS_lossless.md'))
+    args = parser.parse_args(argv)
+    use_localhost_discovery()
+    load_before = os.getloadavg()[0]
+    rows = []
+    with tempfile.TemporaryDirectory(prefix='vt_bench_lossless_') as folder:
+        folder = Path(folder)
+        tree = extract_baseline(args.baseline, (folder / 'baseline'))
+        in_bag, ref_bag = folder / 'in', folder / 'reference'
+        subprocess.run([VT_DYNAMICS, 'make-profile', str(in_bag), '--length-km',
+                        repr(args.length_km), '--stamp-origin-s', '1000'], check=True,
+                       capture_output=True)
+        subprocess.run([VT_DYNAMICS, 'process', str(in_bag), str(ref_bag)], check=True,
+                       capture_output=True)
+        reference = read_forces(ref_bag)
+        n_samples = read_irregularity(in_bag)[0].size
+        builds = [('baseline ' + args.baseline, baseline_launcher(tree), False),
+                  ('current', None, True)]
+        scenarios = [('replay 4x + record', 4.0, True), ('replay 16x + record', 16.0, True),
+                     ('node alone, replay 12x', 12.0, False)]
+        run_index = 0
+        for label, launch, current in builds:
+            for scenario, rate, record in scenarios:
+                if not current and rate == 16.0:
+                    continue
+                run_index += 1
+                env = isolated_ros_env()
+                probe = RosProbe(domain_id=int(env['ROS_DOMAIN_ID']))
+                out_bag = folder / f'out{run_index}'
+                log_dir = folder / f'logs{run_index}'
+                log_dir.mkdir()
+                try:
+                    run = run_chain(probe, env, in_bag, out_bag, rate, flow_control=current,
+                                    log_dir=log_dir, record=record, launch=launch,
+                                    history_options=current)
+                finally:
+                    probe.close()
+                accepted = int(run.node_values.get('accepted', 0))
+                if record:
+                    recorded, difference, exact = forces_report(out_bag, reference)
+                    lost = (sum(run.record_lost.values()) if current
+                            else 'not reported')
+                else:
+                    recorded, difference, exact, lost = '-', float('nan'), '-', '-'
+                rows.append({
+                    'build': label, 'scenario': scenario + (' (flow-controlled)'
+                                                            if current else ' (timed)'),
+                    'reached': run.reached_rate if current else rate,
+                    'wall_s': run.replay_wall_s,
+                    'accepted': f'{accepted} / {n_samples}',
+                    'node_input_lost': run.node_values.get('input_lost', 'not reported'),
+                    'recorded': f'{recorded} / {reference[0].size}' if record else '-',
+                    'record_lost': lost, 'max_diff_n': difference, 'bit_exact': exact})
+                print(rows[-1], flush=True)
+        cpu_rows = []
+        for label, launch, current in builds:
+            env = isolated_ros_env()
+            node_cpu, monitor_cpu = cpu_at_real_time(env, launch, args.cpu_duration, current,
+                                                     folder)
+            latency = run_latency(launch, folder, current)
+            cpu_rows.append((label, node_cpu, monitor_cpu, latency))
+            print(cpu_rows[-1], flush=True)
+    text = results_markdown(rows, cpu_rows, args, load_before)
+    Path(args.out).write_text(text, encoding='utf-8')
+    print(text)
+    return 0
+
+
+def run_latency(launch, folder, current):
+    """Node CPU and latency at real time from ``bench_dynamics_node`` for one build."""
+    if launch is None:
+        return bench_dynamics_node.run(15.0, int(isolated_ros_env()['ROS_DOMAIN_ID']))
+    original = bench_dynamics_node.NodeProcess
+
+    def baseline_process(executable, env=None, **kwargs):
+        class Started:
+            def __init__(self):
+                self.process = launch(executable, [], None, env, folder / 'latency-base.log')
+                self.pid = self.process.pid
+
+            def start(self):
+                return self.process
+        return Started()
+
+    bench_dynamics_node.NodeProcess = baseline_process
+    try:
+        return bench_dynamics_node.run(15.0, int(isolated_ros_env()['ROS_DOMAIN_ID']))
+    finally:
+        bench_dynamics_node.NodeProcess = original
+
+
+def results_markdown(rows, cpu_rows, args, load_before):
+    """The results page: date, machine, both tables."""
+    lines = [
+        '# Lossless chain: results (written by `benchmarks/bench_lossless.py`)',
+        '',
+        f'- date: {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC',
+        f'- machine: {os.cpu_count()} cores, {platform.machine()}, Python '
+        f'{platform.python_version()}, load average before the run {load_before:.2f}',
+        f'- bag: ORE low, {args.length_km:g} km, 0.25 m spacing, 250 km/h; baseline = commit '
+        f'`{args.baseline}` run from `git archive` in the same run',
+        '',
+        '| build | scenario | rate reached [x real time] | replay wall [s] | node accepted '
+        '| node input_lost | forces recorded per axle | record lost | max diff to process '
+        '[N] | bit-exact |',
+        '|---|---|---|---|---|---|---|---|---|---|',
+    ]
+    for row in rows:
+        lines.append(
+            f"| {row['build']} | {row['scenario']} | {row['reached']:.2f} | "
+            f"{row['wall_s']:.1f} | {row['accepted']} | {row['node_input_lost']} | "
+            f"{row['recorded']} | {row['record_lost']} | {row['max_diff_n']:.3g} | "
+            f"{row['bit_exact']} |")
+    lines += ['', 'Real time (source -> node -> monitor; latency: bench_dynamics_node, 15 s):',
+              '', '| build | node CPU [% of a core] | monitor CPU [% of a core] | node CPU '
+              '(latency run) | latency p50 / p99 / max [ms] | lost per axle |',
+              '|---|---|---|---|---|---|']
+    for label, node_cpu, monitor_cpu, latency in cpu_rows:
+        lines.append(
+            f'| {label} | {node_cpu:.1f} | {monitor_cpu:.1f} | '
+            f"{latency['node_cpu_percent']:.1f} | {latency['latency_p50_ms']:.2f} / "
+            f"{latency['latency_p99_ms']:.2f} / {latency['latency_max_ms']:.2f} | "
+            f"{latency['missing_per_axle']} |")
+    return '\n'.join(lines) + '\n'
+
+
+if __name__ == '__main__':
+    sys.exit(main())
