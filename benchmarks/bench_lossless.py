@@ -34,15 +34,14 @@ import time
 
 import numpy as np
 import psutil
+from vt_dynamics.io.bags import read_forces, read_irregularity
+from vt_dynamics.testing.chain import run_chain
+from vt_dynamics.testing.node_process import NodeProcess
+from vt_dynamics.testing.probe import RosProbe
+from vt_dynamics.testing.ros_env import isolated_ros_env, use_localhost_discovery
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import bench_dynamics_node  # noqa: E402  (the latency probe, reused)
-
-from vt_dynamics.io.bags import read_forces, read_irregularity  # noqa: E402
-from vt_dynamics.testing.chain import run_chain  # noqa: E402
-from vt_dynamics.testing.node_process import NodeProcess  # noqa: E402
-from vt_dynamics.testing.probe import RosProbe  # noqa: E402
-from vt_dynamics.testing.ros_env import isolated_ros_env, use_localhost_discovery  # noqa: E402
+import bench_dynamics_node  # noqa: E402, I100, I202 (the latency probe, reused)
 
 REPOSITORY = Path(__file__).resolve().parents[1]
 VT_DYNAMICS = str(Path(sys.executable).parent / 'vt-dynamics')
@@ -74,6 +73,7 @@ def baseline_launcher(tree):
 
 def extract_baseline(commit, folder):
     """Extract ``commit`` of this repository into ``folder``; return the tree path."""
+    folder.mkdir(parents=True, exist_ok=True)
     archive = subprocess.run(['git', '-C', str(REPOSITORY), 'archive', commit],
                              check=True, capture_output=True).stdout
     subprocess.run(['tar', '-x', '-C', str(folder)], input=archive, check=True)
@@ -81,16 +81,20 @@ def extract_baseline(commit, folder):
 
 
 def forces_report(out_bag, reference):
-    """(recorded per axle, max |difference| [N] on common stamps, bit-exact?)."""
-    stamps, forces = read_forces(out_bag) if (out_bag / 'metadata.yaml').exists() else (
-        np.empty(0, np.int64), np.empty((0, 4)))
+    """(fewest forces recorded over the axles, max |difference| [N] on common stamps, exact?)."""
     ref_stamps, ref_forces = reference
-    common, in_ref, in_run = np.intersect1d(ref_stamps, stamps, return_indices=True)
-    difference = float(np.max(np.abs(ref_forces[in_ref] - forces[in_run]))) if common.size \
-        else float('nan')
-    exact = stamps.size == ref_stamps.size and np.array_equal(stamps, ref_stamps) and \
-        np.array_equal(forces, ref_forces)
-    return int(stamps.size), difference, bool(exact)
+    counts, differences, exact = [], [], True
+    for axle in range(4):
+        topic = f'/wheel_force/axle_{axle + 1}'
+        stamps, forces = read_forces(out_bag, topics=(topic,))
+        common, in_ref, in_run = np.intersect1d(ref_stamps, stamps, return_indices=True)
+        counts.append(int(stamps.size))
+        if common.size:
+            differences.append(float(np.max(np.abs(ref_forces[in_ref, axle]
+                                                   - forces[in_run, 0]))))
+        exact = exact and np.array_equal(stamps, ref_stamps) and np.array_equal(
+            forces[:, 0], ref_forces[:, axle])
+    return min(counts), max(differences, default=float('nan')), bool(exact)
 
 
 def cpu_at_real_time(env, launch, duration_s, history_options, log_dir):
@@ -150,7 +154,9 @@ def main(argv=None):
         subprocess.run([VT_DYNAMICS, 'process', str(in_bag), str(ref_bag)], check=True,
                        capture_output=True)
         reference = read_forces(ref_bag)
-        n_samples = read_irregularity(in_bag)[0].size
+        input_stamps = read_irregularity(in_bag)[0]
+        n_samples = input_stamps.size
+        bag_span_s = (int(input_stamps[-1]) - int(input_stamps[0])) * 1e-9
         builds = [('baseline ' + args.baseline, baseline_launcher(tree), False),
                   ('current', None, True)]
         scenarios = [('replay 4x + record', 4.0, True), ('replay 16x + record', 16.0, True),
@@ -183,7 +189,7 @@ def main(argv=None):
                     'build': label, 'scenario': scenario + (' (flow-controlled)'
                                                             if current else ' (timed)'),
                     'reached': run.reached_rate if current else rate,
-                    'wall_s': run.replay_wall_s,
+                    'sustained': bag_span_s / run.chain_wall_s,
                     'accepted': f'{accepted} / {n_samples}',
                     'node_input_lost': run.node_values.get('input_lost', 'not reported'),
                     'recorded': f'{recorded} / {reference[0].size}' if record else '-',
@@ -227,7 +233,7 @@ def run_latency(launch, folder, current):
 
 
 def results_markdown(rows, cpu_rows, args, load_before):
-    """The results page: date, machine, both tables."""
+    """Return the results page: date, machine, both tables."""
     lines = [
         '# Lossless chain: results (written by `benchmarks/bench_lossless.py`)',
         '',
@@ -237,7 +243,12 @@ def results_markdown(rows, cpu_rows, args, load_before):
         f'- bag: ORE low, {args.length_km:g} km, 0.25 m spacing, 250 km/h; baseline = commit '
         f'`{args.baseline}` run from `git archive` in the same run',
         '',
-        '| build | scenario | rate reached [x real time] | replay wall [s] | node accepted '
+        'Sustained = bag span / (replay start to the last force recorded, or the node done '
+        "alone), start-up included: a lower bound. Replay's rate = its own publishing pace "
+        '(with flow control the DDS buffers let it run ahead of the consumers).',
+        '',
+        "| build | scenario | replay's rate [x real time] | sustained [x real time] | "
+        'node accepted '
         '| node input_lost | forces recorded per axle | record lost | max diff to process '
         '[N] | bit-exact |',
         '|---|---|---|---|---|---|---|---|---|---|',
@@ -245,7 +256,7 @@ def results_markdown(rows, cpu_rows, args, load_before):
     for row in rows:
         lines.append(
             f"| {row['build']} | {row['scenario']} | {row['reached']:.2f} | "
-            f"{row['wall_s']:.1f} | {row['accepted']} | {row['node_input_lost']} | "
+            f"{row['sustained']:.2f} | {row['accepted']} | {row['node_input_lost']} | "
             f"{row['recorded']} | {row['record_lost']} | {row['max_diff_n']:.3g} | "
             f"{row['bit_exact']} |")
     lines += ['', 'Real time (source -> node -> monitor; latency: bench_dynamics_node, 15 s):',

@@ -7,9 +7,9 @@ machine cannot sustain, every component's loss count equals what is actually mis
 the forces after each loss equal a fresh engine started on the first sample received.
 """
 
+from pathlib import Path
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -27,7 +27,7 @@ PERIOD_NS = 1_000_000
 
 @pytest.fixture(scope='module')
 def bags(tmp_path_factory):
-    """A 2 km ORE-low bag at 250 km/h and its offline forces (``vt-dynamics process``)."""
+    """Make a 2 km ORE-low bag at 250 km/h and its offline forces (``vt-dynamics process``)."""
     folder = tmp_path_factory.mktemp('lossless')
     subprocess.run([VT_DYNAMICS, 'make-profile', str(folder / 'in'), '--length-km', '2',
                     '--stamp-origin-s', '1000'], check=True, capture_output=True)
@@ -65,7 +65,7 @@ def _segments(stamps_ns):
 
 
 def _fresh_engine_forces(samples, start, count):
-    """Forces of a fresh engine fed samples[start:] until it produced ``count`` steps."""
+    """Return the forces of a fresh engine fed samples[start:] until ``count`` steps."""
     engine = StreamingEngine(VehicleTrackParameters())
     stamps, forces = [], []
     produced = 0

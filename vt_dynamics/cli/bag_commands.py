@@ -434,10 +434,10 @@ def run_record(args):
         writer.close()
     counts = writer.counts()
     total_lost = sum(lost.values())
+    parts = [f'{topic}: {count}' + (f' (lost {lost[topic]})' if lost.get(topic) else '')
+             for topic, count in counts.items()]
     print(f'record: wrote {sum(counts.values())} messages to {out}, lost {total_lost}: '
-          + (', '.join(f'{topic}: {count}' + (f' (lost {lost[topic]})' if lost.get(topic)
-                                                else '')
-                       for topic, count in counts.items()) or 'no topics'))
+          + (', '.join(parts) or 'no topics'))
     return 0
 
 

@@ -63,11 +63,11 @@ from vt_dynamics.io.cdr import CdrError, decode_point_stamped, WrenchTemplate
 from vt_dynamics.model.engine import INPUT_LOST, InputLimits, REJECTION_KINDS, RESYNC_KINDS
 from vt_dynamics.model.engine import StreamingEngine
 from vt_dynamics.model.parameters import ParameterError
-from vt_dynamics.nodes.streams import publish_until_sent, stream_qos, StreamReader
 from vt_dynamics.nodes.ros_parameters import declare_vehicle_parameters
 from vt_dynamics.nodes.ros_parameters import touches_vehicle_parameters
 from vt_dynamics.nodes.ros_parameters import vehicle_parameters_from_node
 from vt_dynamics.nodes.runner import run_node
+from vt_dynamics.nodes.streams import publish_until_sent, stream_qos, StreamReader
 
 INPUT_TOPIC = 'track/irregularity'
 OUTPUT_TOPICS = tuple(f'wheel_force/axle_{axle}' for axle in range(1, 5))
@@ -95,7 +95,7 @@ _OPTIONS = {
     'input_depth': (1000, 'QoS keep-last depth of track/irregularity [messages]', True,
                     (1, 1000000)),
     'input_history': ('keep_last', "QoS history of track/irregularity: 'keep_last' (a "
-                      "reader a full depth behind loses samples, counted as input_lost) or "
+                      'reader a full depth behind loses samples, counted as input_lost) or '
                       "'keep_all' (lossless: a faster writer is held back)", True, None),
     'output_reliability': ('reliable', "QoS reliability of wheel_force/axle_N: 'reliable' "
                            "or 'best_effort'", True, None),

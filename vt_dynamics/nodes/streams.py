@@ -45,7 +45,7 @@ _FULL_HISTORY_TEXT = 'cannot publish data'
 
 def stream_qos(reliability, depth, history, parameter_prefix):
     """
-    QoS of a data stream from the reliability, depth and history options.
+    Build the QoS of a data stream from the reliability, depth and history options.
 
     ``keep_all`` needs ``reliable`` (a best-effort writer never waits for a reader, so there
     is no back-pressure to have); ``depth`` is the keep-last depth and is ignored by
@@ -85,7 +85,9 @@ def publish_until_sent(publisher, data, keep_going=None):
     Parameters
     ----------
     publisher : rclpy.publisher.Publisher
+        The writer.
     data : bytes or message
+        Serialised CDR or a message object.
     keep_going : callable, optional
         Checked between retries; when it returns False the sample is given up.
 

@@ -11,10 +11,9 @@ from dataclasses import dataclass, field
 import re
 import time
 
-import yaml
-
 from vt_dynamics.testing.measure import latest_status_values
 from vt_dynamics.testing.node_process import NodeProcess
+import yaml
 
 #: Topics the chain records (the defaults of ``vt-dynamics record`` less /diagnostics).
 FORCE_TOPICS = tuple(f'/wheel_force/axle_{axle}' for axle in range(1, 5))
@@ -30,6 +29,9 @@ class ChainRun:
     node_values: dict
     replay_wall_s: float
     reached_rate: float
+    #: From the replay's start to every force recorded (or the node idle): includes the
+    #: replay's start-up, so ``bag span / chain_wall_s`` is a lower bound of the rate.
+    chain_wall_s: float = float('nan')
     record_lost: dict = field(default_factory=dict)
     recorded_counts: dict = field(default_factory=dict)
     published_steps: int = 0
@@ -66,6 +68,16 @@ def run_chain(probe, ros_env, bag, out_bag, rate, flow_control, log_dir, node_pa
     ----------
     probe : RosProbe
         On the domain of ``ros_env``; collects /diagnostics.
+    ros_env : dict
+        Environment of the child processes (:func:`isolated_ros_env`).
+    bag, out_bag : pathlib.Path
+        Input bag; output bag folder (must not exist).
+    rate : float
+        ``replay --rate``.
+    log_dir : pathlib.Path
+        Folder for the processes' logs.
+    timeout_s : float
+        Longest replay [s].
     flow_control : bool
         Keep-all on every hop (replay ``--flow-control``, node input and output, record
         ``--qos-history keep_all``); otherwise the timed, keep-last defaults.
@@ -155,7 +167,8 @@ def run_chain(probe, ros_env, bag, out_bag, rate, flow_control, log_dir, node_pa
                        == steps for values in axles)
 
         # Lossless runs must settle exactly; lossy ones stop growing: give them a bound.
-        probe.wait_until(settled, timeout_s=120.0 if flow_control else 10.0)
+        chain_settled = probe.wait_until(settled, timeout_s=120.0 if flow_control else 10.0)
+        chain_wall_s = time.monotonic() - started if chain_settled else float('nan')
         time.sleep(1.0)
         if recorder is not None and recorder.stop(timeout_s=30.0) != 0:
             raise RuntimeError('record failed: ' + recorder.log_text()[-500:])
@@ -168,6 +181,7 @@ def run_chain(probe, ros_env, bag, out_bag, rate, flow_control, log_dir, node_pa
         if recorder is not None and history_options:
             run.record_lost = parse_record_lost(run.record_log)
         run.recorded_counts = _recorded_counts(out_bag)
+        run.chain_wall_s = chain_wall_s
         run.published_steps = int(node_values.get('published_steps', 0))
         if monitor_params is not None:
             run.monitor_values = [latest_status_values(
