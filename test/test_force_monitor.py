@@ -36,7 +36,8 @@ def _publish(probe, publishers, stamps_ns, forces, batch=100, pause_s=0.02):
 
 
 def _start(start_node, ros_probe, params):
-    monitor = start_node('force_monitor', params=params)
+    # This test feeds the per-axle topics itself (the batch topic is the dynamics node's).
+    monitor = start_node('force_monitor', params={'input_topics': 'per_axle', **params})
     monitor.wait_for_log('ready', timeout_s=20)
     publishers = [ros_probe.publisher(topic, WrenchStamped, 10000) for topic in FORCE_TOPICS]
     for publisher in publishers:

@@ -128,8 +128,9 @@ def test_timed_overload_counts_exactly_what_is_missing(ros_probe, ros_env, tmp_p
         assert matched, f'segment from stamp {first_ns} ns matches no fresh start'
 
 
+@pytest.mark.parametrize('monitor_input', ['per_axle', 'batch'])
 def test_timed_overload_record_and_monitor_count_their_losses(ros_probe, ros_env, tmp_path,
-                                                              bags):
+                                                              bags, monitor_input):
     in_bag, _ = bags
     # The node keeps up (keep-all input, held back by nobody: its output is keep-last), while
     # the recorder and the monitor, with shallow keep-last queues, fall behind 16 kHz of
@@ -138,7 +139,8 @@ def test_timed_overload_record_and_monitor_count_their_losses(ros_probe, ros_env
                     flow_control=False, log_dir=tmp_path,
                     node_params={'input_history': 'keep_all', 'output_depth': 10},
                     record_args=['--qos-depth', '10'],
-                    monitor_params={'input_depth': 10, 'speed_mps': 250.0 / 3.6})
+                    monitor_params={'input_depth': 10, 'speed_mps': 250.0 / 3.6,
+                                    'input_topics': monitor_input})
     print(run.record_log.splitlines()[-1])
     steps = run.published_steps
     assert steps > 0
@@ -146,9 +148,19 @@ def test_timed_overload_record_and_monitor_count_their_losses(ros_probe, ros_env
         # Exact: what the node published and the recorder did not write.
         assert run.record_lost[topic] == steps - run.recorded_counts[topic], (
             topic, run.record_lost, steps, run.recorded_counts)
-    monitor_lost = [int(values['input_lost']) + int(values['input_missed_at_start'])
-                    for values in run.monitor_values]
-    for values, lost in zip(run.monitor_values, monitor_lost):
-        assert lost == steps - int(values['received']), (values, steps)
-    assert sum(run.record_lost.values()) + sum(monitor_lost) > 0, \
+    stream = run.monitor_stream
+    if monitor_input == 'per_axle':
+        monitor_lost = sum(int(values['input_lost']) + int(values['input_missed_at_start'])
+                           for values in run.monitor_values)
+        for values in run.monitor_values:
+            assert int(values['input_lost']) + int(values['input_missed_at_start']) == \
+                steps - int(values['received']), (values, steps)
+    else:
+        # Batch messages: one per input sample that produced steps.
+        batches = int(run.node_values['batch_messages'])
+        monitor_lost = int(stream['input_lost']) + int(run.monitor_values[0][
+            'input_missed_at_start'])
+        assert monitor_lost == batches - int(stream['input_messages']), (stream, batches)
+    print('monitor lost', monitor_lost, stream.get('input_messages'))
+    assert sum(run.record_lost.values()) + monitor_lost > 0, \
         'nobody lost anything: the overload did not overload'

@@ -116,3 +116,130 @@ def encode_point_stamped(stamp_ns, x_m, y_m, z_m, frame_id='track'):
     body.extend(bytes(-len(body) % 8))
     body.extend(_VECTOR[_LITTLE].pack(x_m, y_m, z_m))
     return _LITTLE + b'\x00\x00' + bytes(body)
+
+
+#: Joint names of the batched force message, one per axle.
+BATCH_AXLE_NAMES = ('axle_1', 'axle_2', 'axle_3', 'axle_4')
+_UINT32 = struct.Struct('<I')
+_FOUR_DOUBLES = struct.Struct('<dddd')
+
+
+def _align(buffer, size):
+    buffer.extend(bytes(-(len(buffer) - _HEADER_SIZE) % size))
+
+
+def _put_string(buffer, text):
+    _align(buffer, 4)
+    data = text.encode('utf-8') + b'\x00'
+    buffer.extend(_UINT32.pack(len(data)))
+    buffer.extend(data)
+
+
+def encode_force_batch(stamps_ns, forces_n, frame_id='vehicle'):
+    """
+    Serialise consecutive force steps of the four axles as ``trajectory_msgs/JointTrajectory``.
+
+    ``header.stamp`` = the first step's stamp; ``joint_names`` = ``axle_1`` .. ``axle_4``;
+    one point per step with ``effort`` = Delta Q_1..4 [N] and ``time_from_start`` = the step's
+    stamp minus the first (exact integer ns); positions, velocities, accelerations empty.
+
+    Parameters
+    ----------
+    stamps_ns : sequence of int
+        Step stamps [ns], shape (n,), n >= 1, non-decreasing.
+    forces_n : sequence of sequence of float
+        Delta Q per step and axle [N], shape (n, 4).
+
+    Returns
+    -------
+    bytes
+
+    """
+    first = int(stamps_ns[0])
+    buffer = bytearray(_LITTLE + b'\x00\x00')
+    buffer.extend(_STAMP_LE.pack(*divmod(first, NANOSECONDS_PER_SECOND)))
+    _put_string(buffer, frame_id)
+    _align(buffer, 4)
+    buffer.extend(_UINT32.pack(len(BATCH_AXLE_NAMES)))
+    for name in BATCH_AXLE_NAMES:
+        _put_string(buffer, name)
+    _align(buffer, 4)
+    buffer.extend(_UINT32.pack(len(stamps_ns)))
+    empty_sequences = bytes(12)  # positions, velocities, accelerations: length 0 each
+    for stamp_ns, row in zip(stamps_ns, forces_n):
+        _align(buffer, 4)
+        buffer.extend(empty_sequences)
+        buffer.extend(_UINT32.pack(4))
+        _align(buffer, 8)
+        buffer.extend(_FOUR_DOUBLES.pack(*row))
+        buffer.extend(_STAMP_LE.pack(*divmod(int(stamp_ns) - first, NANOSECONDS_PER_SECOND)))
+    return bytes(buffer)
+
+
+class _Reader:
+    """Sequential CDR reader with alignment relative to the end of the encapsulation."""
+
+    def __init__(self, data):
+        kind = bytes(data[:2])
+        if kind not in _STAMP:
+            raise CdrError(f'not a CDR message (encapsulation {kind.hex()!r})')
+        self.data = data
+        self.order = '<' if kind == _LITTLE else '>'
+        self.offset = _HEADER_SIZE
+
+    def read(self, code, size, count=1):
+        self.offset += -(self.offset - _HEADER_SIZE) % size
+        end = self.offset + size * count
+        if end > len(self.data):
+            raise CdrError(f'message too short ({len(self.data)} bytes)')
+        values = struct.unpack_from(f'{self.order}{count}{code}', self.data, self.offset)
+        self.offset = end
+        return values
+
+    def string(self):
+        (length,) = self.read('I', 4)
+        end = self.offset + length
+        if end > len(self.data):
+            raise CdrError(f'message too short ({len(self.data)} bytes)')
+        text = bytes(self.data[self.offset:end - 1]).decode('utf-8', 'replace')
+        self.offset = end
+        return text
+
+
+def decode_force_batch(data):
+    """
+    Read a batched force message (:func:`encode_force_batch`).
+
+    Returns
+    -------
+    tuple
+        (stamps [ns] list of int, forces [N] list of 4-tuples in ``axle_1..4`` order).
+
+    Raises
+    ------
+    CdrError
+        Not CDR, too short, or joint names other than ``axle_1`` .. ``axle_4``.
+
+    """
+    reader = _Reader(data)
+    sec, nanosec = reader.read('iI', 4, 1)[0], reader.read('I', 4)[0]
+    first = sec * NANOSECONDS_PER_SECOND + nanosec
+    reader.string()
+    (n_names,) = reader.read('I', 4)
+    names = tuple(reader.string() for _ in range(n_names))
+    if names != BATCH_AXLE_NAMES:
+        raise CdrError(f'joint names {names!r}, expected {BATCH_AXLE_NAMES!r}')
+    (n_points,) = reader.read('I', 4)
+    stamps, forces = [], []
+    for _ in range(n_points):
+        for _sequence in range(3):
+            (length,) = reader.read('I', 4)
+            if length:
+                reader.read('d', 8, length)
+        (length,) = reader.read('I', 4)
+        if length != 4:
+            raise CdrError(f'effort of {length} values, expected 4')
+        forces.append(reader.read('d', 8, 4))
+        offset_sec, offset_nanosec = reader.read('i', 4)[0], reader.read('I', 4)[0]
+        stamps.append(first + offset_sec * NANOSECONDS_PER_SECOND + offset_nanosec)
+    return stamps, forces

@@ -58,8 +58,10 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 SetParametersResult)
 from rclpy.node import Node
 from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
 
-from vt_dynamics.io.cdr import CdrError, decode_point_stamped, WrenchTemplate
+from vt_dynamics.io.cdr import CdrError, decode_point_stamped, encode_force_batch
+from vt_dynamics.io.cdr import WrenchTemplate
 from vt_dynamics.model.engine import INPUT_LOST, InputLimits, REJECTION_KINDS, RESYNC_KINDS
 from vt_dynamics.model.engine import StreamingEngine
 from vt_dynamics.model.parameters import ParameterError
@@ -71,6 +73,8 @@ from vt_dynamics.nodes.streams import publish_until_sent, stream_qos, StreamRead
 
 INPUT_TOPIC = 'track/irregularity'
 OUTPUT_TOPICS = tuple(f'wheel_force/axle_{axle}' for axle in range(1, 5))
+#: All four axles, every published step of one input sample per message (io/cdr.py).
+BATCH_TOPIC = 'wheel_force/batch'
 DIAGNOSTICS_TOPIC = '/diagnostics'
 #: At most one warning per rejection kind in this interval [s].
 WARNING_INTERVAL_S = 5.0
@@ -168,6 +172,8 @@ class DynamicsNode(Node):
         self._lossless_output = option('output_history') == 'keep_all'
         self.output_retries = 0
         self.malformed_inputs = 0
+        #: Messages published on wheel_force/batch.
+        self.batch_messages = 0
 
         self._period_ns = self.engine.period_ns
         self._last_step_ns = None
@@ -191,6 +197,7 @@ class DynamicsNode(Node):
         self._force_publishers = [self.create_publisher(WrenchStamped, topic, output_qos)
                                   for topic in OUTPUT_TOPICS]
         self._publish_calls = [publisher.publish for publisher in self._force_publishers]
+        self._batch_publisher = self.create_publisher(JointTrajectory, BATCH_TOPIC, output_qos)
         self._diagnostics_publisher = self.create_publisher(
             DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         # Taken in bulk with sequence numbers (nodes/streams.py): exact input loss counts.
@@ -296,20 +303,33 @@ class DynamicsNode(Node):
         lossless = self._lossless_output
         last = self._last_step_ns
         next_publish = self._next_publish_ns
-        published = 0
+        # Per-axle topics without a matched reader are skipped: a publish costs about 30 us
+        # with a reader and still several us without one, and nobody could receive it.
+        axles = [axle for axle in range(4) if publishers[axle].get_subscription_count()]
+        batch_stamps, batch_forces = [], []
         for step_ns, row in zip(stamps, forces):
             # A new segment (start, gap, reset) publishes its first step.
             if last is None or step_ns != last + period or step_ns >= next_publish:
-                for axle in range(4):
+                for axle in axles:
                     data = templates[axle].encode(step_ns, row[axle])
                     if lossless:
                         self.output_retries += publish_until_sent(
                             publishers[axle], data, self._keep_going)
                     else:
                         calls[axle](data)
+                batch_stamps.append(step_ns)
+                batch_forces.append(row)
                 next_publish = step_ns + decimation_ns
-                published += 1
             last = step_ns
+        published = len(batch_stamps)
+        if published and self._batch_publisher.get_subscription_count():
+            self.batch_messages += 1
+            data = encode_force_batch(batch_stamps, batch_forces)
+            if lossless:
+                self.output_retries += publish_until_sent(self._batch_publisher, data,
+                                                          self._keep_going)
+            else:
+                self._batch_publisher.publish(data)
         self._last_step_ns = last
         self._next_publish_ns = next_publish
         self.published_steps += published
@@ -420,6 +440,7 @@ class DynamicsNode(Node):
         values['input_missed_at_start'] = self._input.loss[0].missed_at_start
         values['malformed_inputs'] = self.malformed_inputs
         values['output_retries'] = self.output_retries
+        values['batch_messages'] = self.batch_messages
         values['state_faults'] = self.state_faults
         status.values = [KeyValue(key=key, value=str(value)) for key, value in values.items()]
         return status

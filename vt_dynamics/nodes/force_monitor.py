@@ -75,13 +75,14 @@ import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from trajectory_msgs.msg import JointTrajectory
 
 from vt_dynamics.analysis.limits import (check_wheel_forces, GMTT0088_SOURCE,
                                          GMTT0088_WHEEL_FORCE_LIMIT_N, Limit, OK, WARN, worst)
 from vt_dynamics.analysis.running import (BACKWARDS, GAP, PERIOD_CHANGE, REPEAT, RunRms,
                                           SlidingRms, StampedStream)
 from vt_dynamics.analysis.spectra import pack_spectrum, WelchEstimator
-from vt_dynamics.io.cdr import CdrError, decode_wrench_force_z
+from vt_dynamics.io.cdr import CdrError, decode_force_batch, decode_wrench_force_z
 from vt_dynamics.model.frequency import best_primary_damping, sigma_q
 from vt_dynamics.nodes.ros_parameters import declare_vehicle_parameters
 from vt_dynamics.nodes.ros_parameters import touches_vehicle_parameters
@@ -91,6 +92,8 @@ from vt_dynamics.nodes.streams import stream_qos, StreamReader
 
 AXLES = (1, 2, 3, 4)
 FORCE_TOPICS = tuple(f'wheel_force/axle_{axle}' for axle in AXLES)
+#: The dynamics node's batched force topic (all axles, one message per input sample).
+BATCH_TOPIC = 'wheel_force/batch'
 RMS_TOPICS = tuple(f'{topic}/rms' for topic in FORCE_TOPICS)
 PSD_TOPICS = tuple(f'{topic}/psd' for topic in FORCE_TOPICS)
 DIAGNOSTICS_TOPIC = '/diagnostics'
@@ -133,6 +136,8 @@ PARAMETERS = {
     'input_history': ('keep_last', "QoS history of the force subscriptions: 'keep_last' "
                       "(losses counted as input_lost) or 'keep_all' (lossless with a "
                       'keep_all dynamics node: it is held back instead)', True),
+    'input_topics': ('batch', "'batch': wheel_force/batch (one message per input sample, "
+                     "about 14x fewer messages); 'per_axle': wheel_force/axle_1..4", True),
 }
 
 
@@ -384,8 +389,15 @@ class ForceMonitor(Node):
 
         # Raw CDR taken in bulk with sequence numbers (nodes/streams.py): exact loss counts.
         self._forces = StreamReader(self)
-        for topic in FORCE_TOPICS:
-            self._forces.add(WrenchStamped, topic, force_qos)
+        self._batch_input = value('input_topics') == 'batch'
+        if self._batch_input:
+            self._forces.add(JointTrajectory, BATCH_TOPIC, force_qos)
+        elif value('input_topics') == 'per_axle':
+            for topic in FORCE_TOPICS:
+                self._forces.add(WrenchStamped, topic, force_qos)
+        else:
+            raise ValueError(f"input_topics = {value('input_topics')!r} must be 'batch' or "
+                             "'per_axle'")
         self.malformed_inputs = 0
         self.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, 50)
         self._rms_publishers = [self.create_publisher(WrenchStamped, topic, 10)
@@ -458,7 +470,10 @@ class ForceMonitor(Node):
             pending = self._pending[index]
             for data, _lost_before in self._forces.take(index, TAKE_BATCH):
                 try:
-                    pending.append(decode_wrench_force_z(data))
+                    if self._batch_input:
+                        self._queue_batch(data)
+                    else:
+                        pending.append(decode_wrench_force_z(data))
                 except CdrError as exc:
                     self.malformed_inputs += 1
                     self.get_logger().error(f'malformed force message dropped ({exc})',
@@ -466,9 +481,18 @@ class ForceMonitor(Node):
                 taken += 1
         return taken
 
+    def _queue_batch(self, data):
+        stamps, forces = decode_force_batch(data)
+        for axle, pending in enumerate(self._pending):
+            pending.extend((stamp, row[axle]) for stamp, row in zip(stamps, forces))
+
+    def _loss_of(self, index):
+        # In batch mode the one batch subscription serves every axle.
+        return self._forces.loss[0 if self._batch_input else index]
+
     def input_lost(self, index):
-        """Force messages of axle ``index`` (0-based) never received (sequence numbers)."""
-        return self._forces.loss[index].lost
+        """Force messages for axle ``index`` (0-based) never received (sequence numbers)."""
+        return self._loss_of(index).lost
 
     def _on_diagnostics(self, message):
         for status in message.status:
@@ -660,8 +684,9 @@ class ForceMonitor(Node):
             'best_primary_damping_ratio': best_ratio,
             'speed_mps': speed_mps,
             'input_lost': self.input_lost(index),
-            'input_missed_at_start': self._forces.loss[index].missed_at_start,
-            'matched_publishers': self._forces.publisher_count(index),
+            'input_missed_at_start': self._loss_of(index).missed_at_start,
+            'matched_publishers': self._forces.publisher_count(
+                0 if self._batch_input else index),
         }
         if tracker.spectrum_error:
             values['spectrum_error'] = tracker.spectrum_error
@@ -675,7 +700,7 @@ class ForceMonitor(Node):
         gaps = max(tracker.gaps for tracker in trackers)
         lost = sum(tracker.lost_samples for tracker in trackers)
         restarts = max(tracker.restarts for tracker in trackers)
-        input_lost = sum(self.input_lost(index) for index in range(len(trackers)))
+        input_lost = sum(loss.lost for loss in self._forces.loss)
         (since_s, received_before, gaps_before, lost_before, restarts_before,
          input_lost_before) = self._last_report
         self._last_report = (now_s, received, gaps, lost, restarts, input_lost)
@@ -684,11 +709,12 @@ class ForceMonitor(Node):
         stale = silent_s > self._value('stale_timeout_s')
         reasons = []
         # Topics with a matched writer: tells "no publisher (yet)" from "a silent publisher".
-        matched_topics = sum(1 for index in range(len(FORCE_TOPICS))
+        n_topics = len(self._forces.topics)
+        matched_topics = sum(1 for index in range(n_topics)
                              if self._forces.publisher_count(index) >= 1)
         if self._last_receive_s is None:
             reasons.append(f'stale input (no force message yet; {matched_topics} of '
-                           f'{len(FORCE_TOPICS)} force topics matched)')
+                           f'{n_topics} force topics matched)')
         elif stale:
             reasons.append(f'stale input (no force message for {silent_s:.1f} s)')
         if input_lost > input_lost_before:
@@ -709,6 +735,8 @@ class ForceMonitor(Node):
             'gaps': gaps,
             'lost_samples': lost,
             'input_lost': input_lost,
+            'input_messages': sum(loss.received for loss in self._forces.loss),
+            'input_topics': ','.join(self._forces.topics),
             'malformed_inputs': self.malformed_inputs,
             'period_changes': max(tracker.period_changes for tracker in trackers),
             'repeats': sum(tracker.repeats for tracker in trackers),

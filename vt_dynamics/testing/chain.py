@@ -36,6 +36,7 @@ class ChainRun:
     recorded_counts: dict = field(default_factory=dict)
     published_steps: int = 0
     monitor_values: list = field(default_factory=list)
+    monitor_stream: dict = field(default_factory=dict)
 
 
 def _recorded_counts(bag):
@@ -161,6 +162,11 @@ def run_chain(probe, ros_env, bag, out_bag, rate, flow_control, log_dir, node_pa
         def monitor_settled(steps):
             if monitor_params is None:
                 return True
+            stream = latest_status_values(diagnostics.messages(), 'force_monitor: stream') or {}
+            if 'batch' in stream.get('input_topics', ''):
+                node = latest_status_values(diagnostics.messages(), NODE_STATUS) or {}
+                return int(stream.get('input_messages', -1)) + int(stream.get('input_lost', 0)) \
+                    == int(node.get('batch_messages', -2))
             axles = [latest_status_values(diagnostics.messages(), f'force_monitor: axle {axle}')
                      or {} for axle in range(1, 5)]
             return all(int(values.get('received', -1)) + int(values.get('input_lost', 0))
@@ -186,6 +192,8 @@ def run_chain(probe, ros_env, bag, out_bag, rate, flow_control, log_dir, node_pa
         if monitor_params is not None:
             run.monitor_values = [latest_status_values(
                 diagnostics.messages(), f'force_monitor: axle {axle}') for axle in range(1, 5)]
+            run.monitor_stream = latest_status_values(diagnostics.messages(),
+                                                      'force_monitor: stream')
         return run
     finally:
         for process in processes:
