@@ -149,6 +149,8 @@ def encode_force_batch(stamps_ns, forces_n, frame_id='vehicle'):
         Step stamps [ns], shape (n,), n >= 1, non-decreasing.
     forces_n : sequence of sequence of float
         Delta Q per step and axle [N], shape (n, 4).
+    frame_id : str
+        Header frame id.
 
     Returns
     -------
