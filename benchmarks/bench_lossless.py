@@ -243,9 +243,11 @@ def results_markdown(rows, cpu_rows, args, load_before):
         f'- bag: ORE low, {args.length_km:g} km, 0.25 m spacing, 250 km/h; baseline = commit '
         f'`{args.baseline}` run from `git archive` in the same run',
         '',
-        'Sustained = bag span / (replay start to the last force recorded, or the node done '
-        "alone), start-up included: a lower bound. Replay's rate = its own publishing pace "
-        '(with flow control the DDS buffers let it run ahead of the consumers).',
+        "Sustained = bag span / (the replay's first publish to the last force recorded, or to "
+        'the last sample accepted by the node alone), seen through 0.5 s diagnostics and bag '
+        "flushes: a lower bound. Replay's rate = its own publishing pace (with flow control "
+        'the DDS buffers let it run ahead of the consumers). Timed runs that lose data never '
+        'settle: nan.',
         '',
         "| build | scenario | replay's rate [x real time] | sustained [x real time] | "
         'node accepted '

@@ -188,8 +188,11 @@ def run_replay(args):
     span_s = 0.0 if progress['last'] is None else progress['last'] - progress['first']
     bag_span_s = progress['bag_span_ns'] * 1e-9
     reached = f'{bag_span_s / span_s:.2f}x' if span_s > 0 else 'n/a'
+    # The system-wide monotonic clock lets a caller on this machine time the whole chain.
+    first = '' if progress['first'] is None else (
+        f", first publish at monotonic {progress['first']:.6f} s")
     print(f'replay: published {total} messages in {span_s:.3f} s ({bag_span_s:.3f} s of bag '
-          f'time: {reached} real time reached, {args.rate:g}x requested'
+          f'time: {reached} real time reached, {args.rate:g}x requested{first}'
           + (', flow-controlled, ' + f"{progress['retries']} publishes held back"
              if args.flow_control else '') + '): '
           + ', '.join(f'{topic}: {count}' for topic, count in counts.items()))

@@ -8,6 +8,7 @@ lines, the node's last diagnostics) next to what is in the recorded bag.
 """
 
 from dataclasses import dataclass, field
+from pathlib import Path
 import re
 import time
 
@@ -29,8 +30,9 @@ class ChainRun:
     node_values: dict
     replay_wall_s: float
     reached_rate: float
-    #: From the replay's start to every force recorded (or the node idle): includes the
-    #: replay's start-up, so ``bag span / chain_wall_s`` is a lower bound of the rate.
+    #: From the replay's first publish to every force recorded (or every sample accepted),
+    #: observed through 0.5 s diagnostics and flushes: ``bag span / chain_wall_s`` is a
+    #: lower bound of the rate the chain sustained.
     chain_wall_s: float = float('nan')
     record_lost: dict = field(default_factory=dict)
     recorded_counts: dict = field(default_factory=dict)
@@ -141,22 +143,23 @@ def run_chain(probe, ros_env, bag, out_bag, rate, flow_control, log_dir, node_pa
                        '--wait-subscribers', '1']
         if flow_control:
             replay_args.append('--flow-control')
-        started = time.monotonic()
-        replay = start('vt-dynamics', *replay_args)
-        if replay.wait(timeout_s=timeout_s) != 0:
-            raise RuntimeError('replay failed: ' + replay.log_text()[-500:])
-        replay_wall_s = time.monotonic() - started
-        n_published = sum(int(count) for count in re.findall(
-            r'/track/irregularity: (\d+)', replay.log_text()))
+        # Every input sample accounted for by the node (accepted, rejected or lost) ...
+        n_input = _recorded_counts(Path(bag)).get('/track/irregularity')
 
         def settled():
             values = latest_status_values(diagnostics.messages(), NODE_STATUS) or {}
             steps = int(values.get('published_steps', -1))
+            if n_input is None:
+                return False
+            done = int(values.get('input_received', values.get('accepted', -1))) \
+                + int(values.get('input_lost', 0)) \
+                + int(values.get('input_missed_at_start', 0)) >= n_input
             if not record:
-                return int(values.get('accepted', -1)) + int(values.get('input_lost', 0)) \
-                    + int(values.get('input_missed_at_start', 0)) >= n_published
+                return done
+            # ... and every force it published recorded.
             counts = _recorded_counts(out_bag)
-            return steps > 0 and all(counts.get(topic) == steps for topic in FORCE_TOPICS) \
+            return done and steps > 0 \
+                and all(counts.get(topic) == steps for topic in FORCE_TOPICS) \
                 and monitor_settled(steps)
 
         def monitor_settled(steps):
@@ -172,9 +175,26 @@ def run_chain(probe, ros_env, bag, out_bag, rate, flow_control, log_dir, node_pa
             return all(int(values.get('received', -1)) + int(values.get('input_lost', 0))
                        == steps for values in axles)
 
+        started = time.monotonic()
+        replay = start('vt-dynamics', *replay_args)
+        settled_at = None
+        deadline = started + timeout_s
+        # Watched while the replay runs too: a flow-controlled chain may finish with it.
+        while replay.is_running() and time.monotonic() < deadline:
+            if settled_at is None and settled():
+                settled_at = time.monotonic()
+            time.sleep(0.05)
+        if replay.wait(timeout_s=10.0) != 0:
+            raise RuntimeError('replay failed: ' + replay.log_text()[-500:])
+        replay_wall_s = time.monotonic() - started
+        first = re.search(r'first publish at monotonic ([0-9.]+) s', replay.log_text())
+        first_publish_s = float(first.group(1)) if first else started
+
         # Lossless runs must settle exactly; lossy ones stop growing: give them a bound.
-        chain_settled = probe.wait_until(settled, timeout_s=120.0 if flow_control else 10.0)
-        chain_wall_s = time.monotonic() - started if chain_settled else float('nan')
+        if settled_at is None and probe.wait_until(
+                settled, timeout_s=120.0 if flow_control else 10.0):
+            settled_at = time.monotonic()
+        chain_wall_s = float('nan') if settled_at is None else settled_at - first_publish_s
         time.sleep(1.0)
         if recorder is not None and recorder.stop(timeout_s=30.0) != 0:
             raise RuntimeError('record failed: ' + recorder.log_text()[-500:])
