@@ -23,6 +23,14 @@ Publishes ``wheel_force/axle_1`` .. ``wheel_force/axle_4``, ``geometry_msgs/Wren
 - ``wrench.force.z`` = Delta Q_N per wheel [N], the paper's dynamic wheel/rail force (positive =
   wheel load increase, i.e. more upward force of the rail on the wheel); all other fields 0.
 
+Publishes ``wheel_force/batch`` (``trajectory_msgs/JointTrajectory``): the published steps of
+one input sample for all four axles (README, dynamics_node). Per-axle topics without a
+matched reader are not published.
+
+Input is taken in bulk with DDS sequence numbers (:mod:`vt_dynamics.nodes.streams`): samples
+lost in transport are counted (``input_lost``) and the engine re-synchronises after them.
+``input_history`` / ``output_history`` = ``keep_all`` make a hop lossless (back-pressure).
+
 Publishes ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``) every ``diagnostics_period_s``:
 one status ``'<node name>: input stream'`` (hardware_id ``vt_dynamics``): OK; WARN for
 rejected samples in the last period, waiting for coverage, or no input for more than 2 s; ERROR
