@@ -56,7 +56,7 @@ def register(subparsers):
     replay.add_argument('--flow-control', action='store_true',
                         help='lossless: keep-all reliable publishers that wait for the slowest '
                              'keep-all subscriber; --rate becomes an upper bound and the '
-                             'summary says which rate was reached'),
+                             'summary says which rate was reached')
     replay.add_argument('--wait-subscribers', type=int, default=0, metavar='N',
                         help='before starting, wait until every topic (and /clock with '
                              '--clock) has N subscribers')
@@ -272,7 +272,8 @@ def _replay_once(args, start_ns, topics, publishers, clock_publisher, clock_clas
             progress['retries'] += retries
         else:
             publishers[topic].publish(data)
-        progress['bag_span_ns'] += bag_ns - (progress.get('previous_bag_ns') or bag_ns)
+        if progress['previous_bag_ns'] is not None:
+            progress['bag_span_ns'] += bag_ns - progress['previous_bag_ns']
         progress['previous_bag_ns'] = bag_ns
         counts[topic] += 1
         progress['count'] += 1
@@ -367,10 +368,13 @@ class _Recorder:
         """Wait up to ``timeout_s``; write what is ready (receive time as bag time)."""
         reader, write = self.reader, self.writer.write_raw
         topics = reader.topics
+        written = 0
         for index in reader.wait(timeout_s):
             topic = topics[index]
             for data, _lost in reader.take(index, limit):
                 write(topic, time.time_ns(), data)
+                written += 1
+        return written
 
     def lost(self):
         """Return ``{topic: messages never received}`` (DDS sequence numbers)."""
@@ -426,8 +430,9 @@ def run_record(args):
                     writer.set_custom_data(_loss_custom_data(recorder.lost()))
                     writer.flush()
                     last_flush = now
-        # What already arrived is written before the subscriptions go.
-        recorder.take(0.0)
+        # Everything that already arrived is written before the subscriptions go.
+        while recorder.take(0.0):
+            pass
         lost = recorder.lost()
         writer.set_custom_data(_loss_custom_data(lost))
         recorder.reader.destroy()
