@@ -41,9 +41,10 @@ def test_live_chain_rms_matches_prediction(start_node, ros_probe):
     dynamics = start_node('dynamics_node')
     rms = [ros_probe.collect(f'{topic}/rms', WrenchStamped, 10) for topic in FORCE_TOPICS]
     diagnostics = ros_probe.collect('/diagnostics', DiagnosticArray, 100)
-    for topic in FORCE_TOPICS:
-        assert ros_probe.wait_for_subscribers(topic, 1, timeout_s=30), topic
-        assert ros_probe.wait_for_publishers(topic, 1, timeout_s=30), topic
+    # The monitor reads the node's batched topic (one message per input sample).
+    topic = '/wheel_force/batch'
+    assert ros_probe.wait_for_subscribers(topic, 1, timeout_s=30), topic
+    assert ros_probe.wait_for_publishers(topic, 1, timeout_s=30), topic
     start_node('irregularity_source', params={
         'time_scale': TIME_SCALE, 'wait_for_subscribers': 1, 'speed_mps': SPEED_MPS,
         'length_m': SPEED_MPS * (2.0 * SIMULATED_S + 20.0)})

@@ -160,7 +160,8 @@ class DemoListener:
                    for subscription in self._force_subscriptions):
             return False
         stream = self.status('stream')
-        return stream is not None and stream[2].get('matched_topics') == str(len(FORCE_TOPICS))
+        return stream is not None and stream[2].get('matched_topics', '0') != '0' \
+            and stream[2].get('matched_topics') == stream[2].get('subscribed_topics')
 
     def status(self, suffix):
         """Return (level, message, values) of the latest status named '*: suffix', or None."""

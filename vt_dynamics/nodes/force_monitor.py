@@ -747,6 +747,8 @@ class ForceMonitor(Node):
             'speed_mps': speed_mps,
             'speed_source': speed_source,
             'matched_topics': matched_topics,
+            # How many force topics this monitor subscribes (1 in batch mode, else 4).
+            'subscribed_topics': n_topics,
         }
         if self.prediction_error:
             values['prediction_error'] = self.prediction_error

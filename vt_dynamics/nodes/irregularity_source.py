@@ -35,16 +35,15 @@ import time
 from geometry_msgs.msg import PointStamped
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
-import rclpy
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException, ParameterUninitializedException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 # The profile and its stamps live in the model layer, shared with `vt-dynamics make-profile`.
 from vt_dynamics.model.profile_source import build_profile, build_schedule, relative_stamps_ns
 from vt_dynamics.nodes.conversions import NANOSECONDS_PER_SECOND
+from vt_dynamics.nodes.runner import run_node
 from vt_dynamics.nodes.streams import publish_until_sent, stream_qos
 
 OUTPUT_TOPIC = 'track/irregularity'
@@ -213,27 +212,16 @@ class IrregularitySource(Node):
             self._publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
         self.done = True
 
+    @property
+    def finished(self):
+        """Tell the runner to stop: the profile ended and ``exit_when_done`` is set."""
+        return self.done and self.exit_when_done
+
 
 def main(args=None):
     """Run the source until the profile ends (with exit_when_done) or Ctrl-C."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = IrregularitySource()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while not (node.done and node.exit_when_done):
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, OSError, ParameterException) as exc:
-        print(f'error: {exc}'.replace('\n', ' '), file=sys.stderr)
-        return 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(IrregularitySource, args,
+                    user_errors=(ValueError, OSError, ParameterException))
 
 
 if __name__ == '__main__':

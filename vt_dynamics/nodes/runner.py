@@ -11,6 +11,7 @@ KeyboardInterrupt raised inside a callback called from C++ surfaces as a pybind1
 import signal
 import sys
 import threading
+import time
 
 import rclpy
 from rclpy.exceptions import ParameterException
@@ -53,10 +54,11 @@ def run_node(node_factory, args=None,
         executor.add_node(node)
         pump = getattr(node, 'pump', None)
         if pump is None:
-            while not stop.is_set() and rclpy.ok():
+            # ``finished``: a node that ends by itself (the source with exit_when_done).
+            while not stop.is_set() and rclpy.ok() and not getattr(node, 'finished', False):
                 executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
         else:
-            _pump_and_service(node, pump, executor, stop)
+            _pump_and_service(pump, executor, stop)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except user_errors as exc:
@@ -71,9 +73,8 @@ def run_node(node_factory, args=None,
     return 0
 
 
-def _pump_and_service(node, pump, executor, stop):
+def _pump_and_service(pump, executor, stop):
     """Alternate the node's stream pump (waits up to a slot) with executor service."""
-    import time
     next_service_s = [0.0]
 
     def service():

@@ -49,6 +49,7 @@ from vt_dynamics.testing.ros_env import (isolated_ros_env, MATCH_SETTLE_S,
 
 INPUT_TOPIC = '/track/irregularity'
 FORCE_TOPICS = tuple(f'/wheel_force/axle_{axle}' for axle in range(1, 5))
+BATCH_TOPIC = '/wheel_force/batch'
 #: Stamp of the first sample of :func:`ore_profile` [ns] (any fixed value: time follows stamps).
 DEFAULT_ORIGIN_NS = 1_000_000_000_000
 DEFAULT_SPEED_MPS = 250.0 / 3.6
@@ -637,13 +638,15 @@ class HilRun:
 
         """
         timeout_s = self.start_timeout_s if timeout_s is None else timeout_s
-        subscribers = 2 if self.with_monitor else 1
 
         def matched():
+            # The monitor reads the node's batched topic; the probe the per-axle ones.
             return (self._publisher.get_subscription_count() >= 1
                     and all(r.subscription.get_publisher_count() >= 1 for r in self.recorders)
-                    and all(self.probe.node.count_subscribers(topic) >= subscribers
-                            for topic in FORCE_TOPICS))
+                    and all(self.probe.node.count_subscribers(topic) >= 1
+                            for topic in FORCE_TOPICS)
+                    and (not self.with_monitor
+                         or self.probe.node.count_subscribers(BATCH_TOPIC) >= 1))
         if not self.probe.wait_until(matched, timeout_s=timeout_s):
             raise TimeoutError(f'nodes did not match the probe within {timeout_s} s on '
                                f'domain {self.domain_id}')
@@ -655,7 +658,8 @@ class HilRun:
 
     def _monitor_matched(self):
         values = latest_status_values(self.diagnostics.messages(), 'force_monitor: stream')
-        return values is not None and values.get('matched_topics') == str(len(FORCE_TOPICS))
+        return values is not None and values.get('matched_topics', '0') != '0' \
+            and values.get('matched_topics') == values.get('subscribed_topics')
 
     def handshake(self, timeout_s=None):
         """
