@@ -66,18 +66,46 @@ def reference_first_appearance(stamps, chainage, z_up):
     return first, np.array(all_stamps, dtype=np.int64)
 
 
-def run(duration_s, domain_id):
-    """Run the benchmark for ``duration_s`` on ``domain_id``; return the figures as a dict."""
+def relay_first_appearance(stamps, chainage, z_up):
+    """
+    Map inputs to outputs for ``rclpy_relay.py``: input i completes the 1 ms steps (s[i-1], s[i]].
+
+    Returns
+    -------
+    dict, numpy.ndarray
+        As :func:`reference_first_appearance`.
+
+    """
+    del chainage, z_up  # the relay runs no model
+    period_ns = 1_000_000
+    first, all_stamps = {}, []
+    for i in range(1, len(stamps)):
+        steps = range((int(stamps[i - 1]) // period_ns + 1) * period_ns, int(stamps[i]) + 1,
+                      period_ns)
+        if len(steps):
+            first[i] = steps[0]
+            all_stamps.extend(steps)
+    return first, np.array(all_stamps, dtype=np.int64)
+
+
+def run(duration_s, domain_id, start_node=None, reference=reference_first_appearance):
+    """
+    Run the benchmark for ``duration_s`` on ``domain_id``; return the figures as a dict.
+
+    ``start_node(env)`` starts the process under test (default: this tree's dynamics node) and
+    returns it started; ``reference`` maps input samples to the output stamps they complete.
+    """
     use_localhost_discovery()
     n_samples = int(duration_s * SPEED_MPS / SPACING_M)
     length_m = n_samples * SPACING_M
     chainage, z_up = synthesise_ore_profile(length_m, seed=11).sample_uniform(
         SPACING_M, length_m)
     stamps = ORIGIN_NS + np.round(chainage / SPEED_MPS * 1e9).astype(np.int64)
-    first_output, expected_stamps = reference_first_appearance(stamps, chainage, z_up)
+    first_output, expected_stamps = reference(stamps, chainage, z_up)
 
     env = isolated_ros_env(domain_id=domain_id)
-    node = NodeProcess('dynamics_node', env=env).start()
+    node = (start_node(env) if start_node is not None
+            else NodeProcess('dynamics_node', env=env).start())
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain_id)
     try:

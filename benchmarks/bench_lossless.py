@@ -13,7 +13,9 @@ there; the current build is the installed one. Both run the same bag and the sam
 3. ``dynamics_node`` alone, replay at 12x: samples accepted of those sent (current:
    flow-controlled; baseline: timed).
 4. Real time, source -> node -> monitor, 20 s: CPU of the node and of the monitor (% of one
-   core), and the node's input-to-output latency (``bench_dynamics_node``) for each build.
+   core), and the node's input-to-output latency (``bench_dynamics_node``) for each build, and
+   for ``rclpy_relay.py`` in the node's place: a bare rclpy relay of the same messages with no
+   model, the floor that rclpy and DDS set under the node's CPU and latency.
 
 Writes ``benchmarks/RESULTS_lossless.md`` (dated, machine described) and prints it.
 
@@ -44,6 +46,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_dynamics_node  # noqa: E402, I100, I202 (the latency probe, reused)
 
 REPOSITORY = Path(__file__).resolve().parents[1]
+#: The bare rclpy relay: the rclpy/DDS floor under the node's traffic.
+RELAY = Path(__file__).resolve().parent / 'rclpy_relay.py'
 VT_DYNAMICS = str(Path(sys.executable).parent / 'vt-dynamics')
 #: The last commit before loss accounting and flow control.
 DEFAULT_BASELINE = '4a8d2db'
@@ -196,11 +200,16 @@ def main(argv=None):
                     'record_lost': lost, 'max_diff_n': difference, 'bit_exact': exact})
                 print(rows[-1], flush=True)
         cpu_rows = []
-        for label, launch, current in builds:
+        floor = ('floor: bare rclpy relay, no model (rclpy_relay.py)', relay_launcher(), True)
+        for label, launch, current in builds + [floor]:
             env = isolated_ros_env()
             node_cpu, monitor_cpu = cpu_at_real_time(env, launch, args.cpu_duration, current,
                                                      folder)
-            latency = run_latency(launch, folder, current)
+            latency = run_latency(launch, folder, (
+                bench_dynamics_node.relay_first_appearance if label.startswith('floor')
+                else None))
+            if label.startswith('floor'):
+                monitor_cpu = float('nan')  # the same monitor, fed zeros: not a figure
             cpu_rows.append((label, node_cpu, monitor_cpu, latency))
             print(cpu_rows[-1], flush=True)
     text = results_markdown(rows, cpu_rows, args, load_before)
@@ -209,27 +218,27 @@ def main(argv=None):
     return 0
 
 
-def run_latency(launch, folder, current):
+def run_latency(launch, folder, reference=None):
     """Node CPU and latency at real time from ``bench_dynamics_node`` for one build."""
+    domain_id = int(isolated_ros_env()['ROS_DOMAIN_ID'])
     if launch is None:
-        return bench_dynamics_node.run(15.0, int(isolated_ros_env()['ROS_DOMAIN_ID']))
-    original = bench_dynamics_node.NodeProcess
+        return bench_dynamics_node.run(15.0, domain_id)
 
-    def baseline_process(executable, env=None, **kwargs):
-        class Started:
-            def __init__(self):
-                self.process = launch(executable, [], None, env, folder / 'latency-base.log')
-                self.pid = self.process.pid
+    def start_node(env):
+        return launch('dynamics_node', [], None, env, folder / 'latency-node.log')
+    return bench_dynamics_node.run(
+        15.0, domain_id, start_node=start_node,
+        reference=reference or bench_dynamics_node.reference_first_appearance)
 
-            def start(self):
-                return self.process
-        return Started()
 
-    bench_dynamics_node.NodeProcess = baseline_process
-    try:
-        return bench_dynamics_node.run(15.0, int(isolated_ros_env()['ROS_DOMAIN_ID']))
-    finally:
-        bench_dynamics_node.NodeProcess = original
+def relay_launcher():
+    """Return a chain ``launch`` that runs ``rclpy_relay.py`` in place of the dynamics node."""
+    def launch(executable, args, params, env, log_path):
+        if executable == 'dynamics_node':
+            return NodeProcess(str(Path(sys.executable)), [str(RELAY)], env=env,
+                               log_path=log_path).start()
+        return NodeProcess(executable, args, params=params, env=env, log_path=log_path).start()
+    return launch
 
 
 def results_markdown(rows, cpu_rows, args, load_before):
