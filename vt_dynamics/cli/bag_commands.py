@@ -15,15 +15,15 @@ import sys
 import threading
 import time
 
+from vt_dynamics import contract
 from vt_dynamics.cli.main import CliError
 from vt_dynamics.io.bags import (bag_topics, BagError, iter_raw_messages, RecordingWriter,
                                  STORAGES, typestore)
 # The one settle rule for "matched on our side, give the other side a moment".
-from vt_dynamics.testing.ros_env import MATCH_SETTLE_S
+from vt_dynamics.ros.domain import MATCH_SETTLE_S
 
 #: Topics that ``record`` takes by default (each also with anything under it).
-CONTRACT_TOPICS = ('/track/irregularity', '/wheel_force/axle_1', '/wheel_force/axle_2',
-                   '/wheel_force/axle_3', '/wheel_force/axle_4', '/diagnostics')
+CONTRACT_TOPICS = contract.RECORDED_TOPICS
 PROGRESS_PERIOD_S = 1.0
 CLOCK_PERIOD_S = 0.01
 #: Flushing twice a second keeps what a SIGKILL loses below one second.
@@ -121,7 +121,8 @@ def _ros_context():
 
 
 def _ns_to_time_msg(time_class, stamp_ns):
-    return time_class(sec=int(stamp_ns // 1_000_000_000), nanosec=int(stamp_ns % 1_000_000_000))
+    sec, nanosec = contract.ns_to_sec_nanosec(stamp_ns)
+    return time_class(sec=sec, nanosec=nanosec)
 
 
 def run_replay(args):
@@ -145,7 +146,7 @@ def run_replay(args):
     from rclpy.qos import ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
 
-    from vt_dynamics.testing.probe import message_class
+    from vt_dynamics.ros.background import message_class
 
     from vt_dynamics.nodes.streams import stream_qos
     if args.flow_control and args.qos_reliability != 'reliable':
@@ -164,13 +165,13 @@ def run_replay(args):
         node = rclpy.create_node('vt_dynamics_replay', context=context)
         publishers = {topic: node.create_publisher(message_class(topic_types[topic]), topic, qos)
                       for topic in selected}
-        clock_publisher = node.create_publisher(Clock, '/clock', qos) if args.clock else None
+        clock_publisher = node.create_publisher(Clock, contract.CLOCK_TOPIC, qos) if args.clock else None
         with _StopFlag() as stop:
             waited = dict(publishers)
             if clock_publisher is not None:
-                waited['/clock'] = clock_publisher
+                waited[contract.CLOCK_TOPIC] = clock_publisher
             _wait_for_subscribers(waited, args, stop.event)
-            start_ns = first_ns + int(round(args.start * 1e9))
+            start_ns = first_ns + int(round(args.start * contract.NANOSECONDS_PER_SECOND))
             progress['wall'] = time.monotonic()
             while not stop.event.is_set():
                 if not _replay_once(args, start_ns, selected, publishers, clock_publisher,
@@ -205,7 +206,7 @@ def _wait_for_acks(publishers, clock_publisher):
     deadline = time.monotonic() + ACK_TIMEOUT_S
     for publisher in waited:
         remaining_s = max(0.0, deadline - time.monotonic())
-        if not publisher.wait_for_all_acked(Duration(nanoseconds=int(remaining_s * 1e9))):
+        if not publisher.wait_for_all_acked(Duration(nanoseconds=int(remaining_s * contract.NANOSECONDS_PER_SECOND))):
             print(f'replay: warning: {publisher.topic_name} not acknowledged by every '
                   f'subscriber within {ACK_TIMEOUT_S} s', file=sys.stderr)
 
@@ -253,7 +254,7 @@ def _replay_once(args, start_ns, topics, publishers, clock_publisher, clock_clas
         while True:
             now = time.monotonic()
             if clock_publisher is not None and now - last_clock_wall >= CLOCK_PERIOD_S:
-                publish_clock(min(bag_ns, t0_bag + int((now - t0_wall) * args.rate * 1e9)))
+                publish_clock(min(bag_ns, t0_bag + int((now - t0_wall) * args.rate * contract.NANOSECONDS_PER_SECOND)))
                 last_clock_wall = now
             remaining = due_wall - now
             if remaining <= 0:
@@ -300,7 +301,7 @@ def _rosbags_qos(profile):
         nanoseconds = value.nanoseconds
         if nanoseconds >= 2**62:
             return QosTime(2147483647, 4294967295)
-        return QosTime(*divmod(nanoseconds, 1_000_000_000))
+        return QosTime(*contract.ns_to_sec_nanosec(nanoseconds))
 
     def enum(enum_class, policy):
         return enum_class.__members__.get(policy.name, enum_class.UNKNOWN)
@@ -331,7 +332,7 @@ class _Recorder:
     def discover(self):
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-        from vt_dynamics.testing.probe import message_class
+        from vt_dynamics.ros.background import message_class
 
         for topic, types in self.node.get_topic_names_and_types():
             if topic in self.subscriptions or topic in self.skipped or \
@@ -444,7 +445,8 @@ def run_record(args):
     total_lost = sum(lost.values())
     parts = [f'{topic}: {count}' + (f' (lost {lost[topic]})' if lost.get(topic) else '')
              for topic, count in counts.items()]
-    print(f'record: wrote {sum(counts.values())} messages to {out}, lost {total_lost}: '
+    print(f'{contract.RECORD_SUMMARY_LOG}{sum(counts.values())} messages to {out}, lost '
+          f'{total_lost}: '
           + (', '.join(parts) or 'no topics'))
     return 0
 

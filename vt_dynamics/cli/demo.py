@@ -19,16 +19,17 @@ import os
 import random
 import signal
 import sys
-import threading
 import time
 
 import numpy as np
 
+from vt_dynamics import contract
 from vt_dynamics.cli.main import CliError
 from vt_dynamics.cli.report import atomic_write_bytes, write_force_report
+from vt_dynamics.ros.background import BackgroundNode, reliable_qos
 
 DEFAULT_OUT_DIR = os.path.join('out', 'demo')
-FORCE_TOPICS = tuple(f'/wheel_force/axle_{axle}' for axle in range(1, 5))
+FORCE_TOPICS = contract.BAG_FORCE_TOPICS
 #: Largest speed the dynamics node accepts by default (max_speed_mps 120 m/s) [km/h].
 MAX_SPEED_KMH = 120.0 * 3.6
 #: Time allowed for the processes to start and discover each other [s].
@@ -67,7 +68,7 @@ def _positive(name, text, upper=math.inf):
 
 
 def _domain_id():
-    from vt_dynamics.testing.ros_env import domain_range
+    from vt_dynamics.ros.domain import domain_range
     text = os.environ.get('ROS_DOMAIN_ID')
     if text:
         try:
@@ -80,57 +81,36 @@ def _domain_id():
     return random.choice(list(domain_range())), 'isolated'
 
 
-class DemoListener:
+class DemoListener(BackgroundNode):
     """An rclpy node in its own context recording forces, RMS and diagnostics."""
 
     def __init__(self, domain_id):
-        import rclpy
-        from rclpy.experimental import EventsExecutor
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
-        from rclpy.signals import SignalHandlerOptions
-        from diagnostic_msgs.msg import DiagnosticArray
-        from geometry_msgs.msg import WrenchStamped
-
-        self._rclpy = rclpy
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id,
-                   signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node('vt_demo', context=self.context)
         self.forces = [[] for _ in FORCE_TOPICS]
         self.first_receive_ns = None
         self.last_receive_ns = None
         self.rms = {}
         self.statuses = {}
-        qos = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
-        self._force_subscriptions = [
-            self.node.create_subscription(WrenchStamped, topic, self._force_callback(index),
-                                          qos)
-            for index, topic in enumerate(FORCE_TOPICS)]
-        for index, topic in enumerate(FORCE_TOPICS):
-            self.node.create_subscription(WrenchStamped, f'{topic}/rms',
-                                          self._rms_callback(index + 1), 10)
-        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
-                                      50)
-        self.executor = EventsExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, name='vt_demo_spin', daemon=True)
-        self._thread.start()
+        super().__init__(domain_id, 'vt_demo', executor='events', localhost=False)
 
-    def _spin(self):
-        while not self._stop.is_set() and self.context.ok():
-            try:
-                self.executor.spin_once(timeout_sec=0.1)
-            except Exception:  # noqa: B902 - shutdown while spinning raises various errors
-                if not self._stop.is_set():
-                    raise
+    def create_entities(self, node):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import WrenchStamped
+        self._force_subscriptions = [
+            node.create_subscription(WrenchStamped, topic, self._force_callback(index),
+                                     reliable_qos(10000))
+            for index, topic in enumerate(FORCE_TOPICS)]
+        for index, topic in enumerate(contract.RMS_TOPICS):
+            node.create_subscription(WrenchStamped, contract.absolute(topic),
+                                     self._rms_callback(index + 1), 10)
+        node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS_TOPIC,
+                                 self._on_diagnostics, 50)
 
     def _force_callback(self, index):
         records = self.forces[index]
 
         def on_force(message):
             stamp = message.header.stamp
-            records.append((stamp.sec * 1_000_000_000 + stamp.nanosec, message.wrench.force.z))
+            records.append((contract.stamp_to_ns(stamp), message.wrench.force.z))
             now_ns = time.monotonic_ns()
             if self.first_receive_ns is None:
                 self.first_receive_ns = now_ns
@@ -169,13 +149,6 @@ class DemoListener:
             if name.endswith(f': {suffix}'):
                 return value
         return None
-
-    def close(self):
-        """Stop spinning and shut the context down."""
-        self._stop.set()
-        self._thread.join(timeout=5.0)
-        self.node.destroy_node()
-        self.context.try_shutdown()
 
 
 def _float(values, key):
@@ -236,7 +209,7 @@ def _draw(lines, previous_count, tty):
 def _loss(records):
     if len(records) < 2:
         return {'received': len(records), 'missing': 0, 'duplicates': 0}
-    from vt_dynamics.testing.measure import count_loss
+    from vt_dynamics.analysis.measure import count_loss
     stamps = np.array([stamp for stamp, _ in records], dtype=np.int64)
     period = int(np.median(np.diff(stamps)))
     report = count_loss(stamps, int(stamps[0]), max(period, 1))
@@ -254,8 +227,8 @@ def run_demo(args):
     out_dir = args.out
     os.makedirs(os.path.join(out_dir, 'logs'), exist_ok=True)
     domain_id, origin = _domain_id()
-    from vt_dynamics.testing.node_process import NodeProcess
-    from vt_dynamics.testing.ros_env import isolated_ros_env, use_localhost_discovery
+    from vt_dynamics.ros.domain import isolated_ros_env, use_localhost_discovery
+    from vt_dynamics.ros.processes import NodeProcess
     use_localhost_discovery()
     env = isolated_ros_env(domain_id)
     print(f'ROS_DOMAIN_ID={domain_id} ({origin}), ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: '

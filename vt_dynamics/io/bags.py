@@ -31,10 +31,11 @@ from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.typesys import get_typestore, Stores
 from ruamel.yaml import YAML
 
-IRREGULARITY_TOPIC = '/track/irregularity'
-IRREGULARITY_TYPE = 'geometry_msgs/msg/PointStamped'
-FORCE_TOPICS = tuple(f'/wheel_force/axle_{axle}' for axle in range(1, 5))
-FORCE_TYPE = 'geometry_msgs/msg/WrenchStamped'
+from vt_dynamics import contract
+from vt_dynamics.contract import FORCE_TYPE, IRREGULARITY_TYPE  # noqa: F401 (re-exported)
+
+IRREGULARITY_TOPIC = contract.BAG_IRREGULARITY_TOPIC
+FORCE_TOPICS = contract.BAG_FORCE_TOPICS
 STORAGES = ('mcap', 'sqlite3')
 BAG_VERSION = 9
 #: rosbags' mcap writer closes a chunk by itself above 1 MiB; the recording writer closes it
@@ -73,13 +74,13 @@ def _check_output_path(path):
 
 def stamp_to_ns(stamp):
     """Convert a ``builtin_interfaces/Time`` to integer nanoseconds."""
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+    return contract.stamp_to_ns(stamp)
 
 
 def _ns_to_time(stamp_ns):
     time_type = typestore().types['builtin_interfaces/msg/Time']
-    stamp_ns = int(stamp_ns)
-    return time_type(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
+    sec, nanosec = contract.ns_to_sec_nanosec(stamp_ns)
+    return time_type(sec=sec, nanosec=nanosec)
 
 
 class BagWriter:

@@ -17,7 +17,8 @@ force and torque (6 x float64).
 
 import struct
 
-NANOSECONDS_PER_SECOND = 1_000_000_000
+from vt_dynamics.contract import NANOSECONDS_PER_SECOND
+
 _HEADER_SIZE = 4
 #: Encapsulation identifiers (first two bytes): CDR big-endian, CDR little-endian.
 _BIG, _LITTLE = b'\x00\x00', b'\x00\x01'

@@ -17,6 +17,7 @@ import numpy as np
 
 from vt_dynamics.io.bags import BagError, BagWriter, FORCE_TOPICS, FORCE_TYPE
 from vt_dynamics.io.bags import IRREGULARITY_TOPIC, IRREGULARITY_TYPE, iter_raw_messages
+from vt_dynamics.contract import NANOSECONDS_PER_SECOND
 from vt_dynamics.io.bags import read_irregularity
 from vt_dynamics.model.engine import InputLimits, StreamingEngine
 
@@ -59,7 +60,7 @@ def encode_wrench_stamped(stamps_ns, force_z_n, frame_id):
     buffer = np.zeros((count, size), dtype=np.uint8)
     buffer[:, :4] = np.frombuffer(_ENCAPSULATION_LE, dtype=np.uint8)
     stamps = np.asarray(stamps_ns, dtype=np.int64)
-    seconds, nanoseconds = np.divmod(stamps, 1_000_000_000)
+    seconds, nanoseconds = np.divmod(stamps, NANOSECONDS_PER_SECOND)
     buffer[:, 4:8] = seconds.astype('<i4').view(np.uint8).reshape(count, 4)
     buffer[:, 8:12] = nanoseconds.astype('<u4').view(np.uint8).reshape(count, 4)
     buffer[:, 12:16] = np.frombuffer(np.array([len(name)], dtype='<u4').tobytes(), np.uint8)

@@ -27,9 +27,8 @@ import math
 
 import numpy as np
 
+from vt_dynamics.contract import NANOSECONDS_PER_SECOND
 from .state_space import continuous_state_space, discretise_bilinear
-
-NANOSECONDS_PER_SECOND = 1_000_000_000
 
 #: Kinds of rejected samples, as counted and reported.
 REJECTION_KINDS = (

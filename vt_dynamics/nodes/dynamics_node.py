@@ -68,6 +68,7 @@ from rclpy.node import Node
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
+from vt_dynamics import contract
 from vt_dynamics.io.cdr import CdrError, decode_point_stamped, encode_force_batch
 from vt_dynamics.io.cdr import WrenchTemplate
 from vt_dynamics.model.engine import INPUT_LOST, InputLimits, REJECTION_KINDS, RESYNC_KINDS
@@ -79,11 +80,10 @@ from vt_dynamics.nodes.ros_parameters import vehicle_parameters_from_node
 from vt_dynamics.nodes.runner import run_node
 from vt_dynamics.nodes.streams import publish_until_sent, stream_qos, StreamReader
 
-INPUT_TOPIC = 'track/irregularity'
-OUTPUT_TOPICS = tuple(f'wheel_force/axle_{axle}' for axle in range(1, 5))
-#: All four axles, every published step of one input sample per message (io/cdr.py).
-BATCH_TOPIC = 'wheel_force/batch'
-DIAGNOSTICS_TOPIC = '/diagnostics'
+INPUT_TOPIC = contract.IRREGULARITY_TOPIC
+OUTPUT_TOPICS = contract.FORCE_TOPICS
+BATCH_TOPIC = contract.BATCH_TOPIC
+DIAGNOSTICS_TOPIC = contract.DIAGNOSTICS_TOPIC
 #: At most one warning per rejection kind in this interval [s].
 WARNING_INTERVAL_S = 5.0
 #: Input silence after which the diagnostics warn [s].
@@ -102,21 +102,22 @@ _OPTIONS = {
     'max_gap_s': (2.0, 'a stamp step above this re-synchronises [s]', True, None),
     'publish_decimation': (1, 'publish every Nth output step (stamps stay on the grid) [1]',
                            True, (1, 1000000)),
-    'input_reliability': ('reliable', "QoS reliability of track/irregularity: 'reliable' or "
+    'input_reliability': ('reliable', f"QoS reliability of {INPUT_TOPIC}: 'reliable' or "
                           "'best_effort'", True, None),
-    'input_depth': (1000, 'QoS keep-last depth of track/irregularity [messages]', True,
+    'input_depth': (1000, f'QoS keep-last depth of {INPUT_TOPIC} [messages]', True,
                     (1, 1000000)),
-    'input_history': ('keep_last', "QoS history of track/irregularity: 'keep_last' (a "
+    'input_history': ('keep_last', f"QoS history of {INPUT_TOPIC}: 'keep_last' (a "
                       'reader a full depth behind loses samples, counted as input_lost) or '
                       "'keep_all' (lossless: a faster writer is held back)", True, None),
-    'output_reliability': ('reliable', "QoS reliability of wheel_force/axle_N: 'reliable' "
-                           "or 'best_effort'", True, None),
-    'output_depth': (1000, 'QoS keep-last depth of wheel_force/axle_N [messages]', True,
-                     (1, 1000000)),
-    'output_history': ('keep_last', "QoS history of wheel_force/axle_N: 'keep_last' or "
+    'output_reliability': ('reliable', f"QoS reliability of {contract.FORCE_TOPIC_FAMILY}: "
+                           "'reliable' or 'best_effort'", True, None),
+    'output_depth': (1000, f'QoS keep-last depth of {contract.FORCE_TOPIC_FAMILY} [messages]',
+                     True, (1, 1000000)),
+    'output_history': ('keep_last', f"QoS history of {contract.FORCE_TOPIC_FAMILY}: "
+                       "'keep_last' or "
                        "'keep_all' (lossless: publishing waits for the slowest keep_all "
                        'reader, which holds back the input in turn)', True, None),
-    'diagnostics_period_s': (1.0, 'period of the /diagnostics status [s]', True, None),
+    'diagnostics_period_s': (1.0, f'period of the {DIAGNOSTICS_TOPIC} status [s]', True, None),
 }
 
 
@@ -200,7 +201,7 @@ class DynamicsNode(Node):
 
         # Pre-serialised messages with the stamp and force patched in: cheaper than
         # serialising a WrenchStamped object per axle and step (README, Performance).
-        self._templates = [WrenchTemplate(f'axle_{axle}') for axle in range(1, 5)]
+        self._templates = [WrenchTemplate(frame) for frame in contract.AXLE_FRAMES]
         # Not self._publishers: that is rclpy.Node's own list of every publisher it owns.
         self._force_publishers = [self.create_publisher(WrenchStamped, topic, output_qos)
                                   for topic in OUTPUT_TOPICS]
@@ -216,7 +217,7 @@ class DynamicsNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_timer(diagnostics_period_s, self._publish_diagnostics)
         self.get_logger().info(
-            f'ready: {INPUT_TOPIC} -> wheel_force/axle_1..4 at {self.engine.rate_hz:g} Hz '
+            f'{contract.READY_LOG}{INPUT_TOPIC} -> {OUTPUT_TOPICS[0]}..4 at {self.engine.rate_hz:g} Hz '
             f'(decimation {self.decimation}), static wheel load {params.static_wheel_load_n:.1f}'
             f' N, damping ratios {params.primary_damping_ratio:.4g} / '
             f'{params.secondary_damping_ratio:.4g}')
@@ -360,7 +361,7 @@ class DynamicsNode(Node):
         if pending and now_s - self._last_warning_s[kind] >= WARNING_INTERVAL_S:
             label = 're-synchronisation' if kind in RESYNC_KINDS else 'rejected sample'
             self.get_logger().warning(
-                f'{pending} {label}(s) of kind {kind} since the last warning; latest: '
+                f'{pending} {label}(s) {contract.rejection_log(kind)} since the last warning; latest: '
                 f'{self._last_message[kind]}')
             self._warned_count[kind] = 0
             self._last_warning_s[kind] = now_s
@@ -428,7 +429,7 @@ class DynamicsNode(Node):
             message='; '.join(reasons) if reasons else 'running')
         lag_s = math.nan
         if engine.last_input_stamp_ns is not None and engine.last_output_stamp_ns is not None:
-            lag_s = (engine.last_input_stamp_ns - engine.last_output_stamp_ns) / 1e9
+            lag_s = (engine.last_input_stamp_ns - engine.last_output_stamp_ns) / contract.NANOSECONDS_PER_SECOND
         values = {
             'input_rate_hz': (engine.accepted_count - accepted_before) / elapsed_s,
             'implied_speed_mps': engine.implied_speed_mps,

@@ -77,6 +77,8 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import JointTrajectory
 
+from vt_dynamics import contract
+from vt_dynamics.contract import NANOSECONDS_PER_SECOND
 from vt_dynamics.analysis.limits import (check_wheel_forces, GMTT0088_SOURCE,
                                          GMTT0088_WHEEL_FORCE_LIMIT_N, Limit, OK, WARN, worst)
 from vt_dynamics.analysis.running import (BACKWARDS, GAP, PERIOD_CHANGE, REPEAT, RunRms,
@@ -90,32 +92,30 @@ from vt_dynamics.nodes.ros_parameters import vehicle_parameters_from_node
 from vt_dynamics.nodes.runner import run_node
 from vt_dynamics.nodes.streams import stream_qos, StreamReader
 
-AXLES = (1, 2, 3, 4)
-FORCE_TOPICS = tuple(f'wheel_force/axle_{axle}' for axle in AXLES)
-#: The dynamics node's batched force topic (all axles, one message per input sample).
-BATCH_TOPIC = 'wheel_force/batch'
-RMS_TOPICS = tuple(f'{topic}/rms' for topic in FORCE_TOPICS)
-PSD_TOPICS = tuple(f'{topic}/psd' for topic in FORCE_TOPICS)
-DIAGNOSTICS_TOPIC = '/diagnostics'
+AXLES = contract.AXLES
+FORCE_TOPICS = contract.FORCE_TOPICS
+BATCH_TOPIC = contract.BATCH_TOPIC
+RMS_TOPICS = contract.RMS_TOPICS
+PSD_TOPICS = contract.PSD_TOPICS
+DIAGNOSTICS_TOPIC = contract.DIAGNOSTICS_TOPIC
 #: Suffix of the dynamics node's status that carries implied_speed_mps.
-INPUT_STREAM_SUFFIX = ': input stream'
+INPUT_STREAM_SUFFIX = contract.NODE_STATUS_SUFFIX
 #: Period of the timer that hands the accumulated messages to numpy [s].
 PROCESS_PERIOD_S = 0.05
 #: Relative speed change that triggers a new sigma_Q prediction [-].
 SIGMA_SPEED_TOLERANCE = 1e-3
-NANOSECONDS_PER_SECOND = 1_000_000_000
 #: Force messages taken per topic and wake-up at most.
 TAKE_BATCH = 1024
 
 #: name -> (default, description, read_only). Units are in the names and descriptions.
 PARAMETERS = {
     'window_s': (10.0, 'sliding RMS window [s] of stamps', True),
-    'publish_hz': (1.0, 'rate of wheel_force/axle_N/rms [Hz]', True),
+    'publish_hz': (1.0, f'rate of {contract.FORCE_TOPIC_FAMILY}/rms [Hz]', True),
     'spectrum_period_s': (5.0, 'wall time between Welch spectra [s]', True),
     'spectrum_window_s': (20.0, 'signal length analysed per spectrum [s]', True),
     'spectrum_segment_s': (2.0, 'Welch segment [s]; bin spacing 1/segment [Hz]', True),
     'speed_mps': (-1.0, 'speed for the prediction [m/s]; <= 0: implied_speed_mps of the '
-                  'dynamics node from /diagnostics', False),
+                  f'dynamics node from {DIAGNOSTICS_TOPIC}', False),
     'track': ('low', "ORE track level of the prediction: 'low' or 'high'", False),
     'wavelength_min_m': (3.0, 'shortest irregularity wavelength of the prediction [m] '
                          '(the irregularity source default)', False),
@@ -130,14 +130,14 @@ PARAMETERS = {
     'warn_fraction': (0.9, 'fraction of a limit from which the status warns [-]', False),
     'stale_timeout_s': (2.0, 'no force message for this long -> WARN stale input [s]', False),
     'max_gap_s': (2.0, 'a forward stamp jump above this is a restart, not a gap [s]', True),
-    'diagnostics_period_s': (1.0, 'period of the /diagnostics statuses [s]', True),
+    'diagnostics_period_s': (1.0, f'period of the {DIAGNOSTICS_TOPIC} statuses [s]', True),
     'input_depth': (10000, 'QoS keep-last depth of the force subscriptions [messages] '
                     '(reliable; absorbs pauses of the processing)', True),
     'input_history': ('keep_last', "QoS history of the force subscriptions: 'keep_last' "
                       "(losses counted as input_lost) or 'keep_all' (lossless with a "
                       'keep_all dynamics node: it is held back instead)', True),
-    'input_topics': ('batch', "'batch': wheel_force/batch (one message per input sample, "
-                     "about 14x fewer messages); 'per_axle': wheel_force/axle_1..4", True),
+    'input_topics': ('batch', f"'batch': {BATCH_TOPIC} (one message per input sample, "
+                     f"about 14x fewer messages); 'per_axle': {FORCE_TOPICS[0]}..4", True),
 }
 
 
@@ -412,7 +412,7 @@ class ForceMonitor(Node):
         self.create_timer(value('spectrum_period_s'), self._publish_spectra)
         self.create_timer(value('diagnostics_period_s'), self._publish_diagnostics)
         self.get_logger().info(
-            f'ready: wheel_force/axle_1..4 -> rms ({value("window_s"):g} s window, '
+            f'{contract.READY_LOG}{FORCE_TOPICS[0]}..4 -> rms ({value("window_s"):g} s window, '
             f'{value("publish_hz"):g} Hz), psd (every {value("spectrum_period_s"):g} s over '
             f'{value("spectrum_window_s"):g} s), static wheel load '
             f'{self._params.static_wheel_load_n:.1f} N')
@@ -608,7 +608,7 @@ class ForceMonitor(Node):
             if tracker.latest_stamp_ns is None or tracker.sliding is None:
                 continue
             message = WrenchStamped()
-            message.header.frame_id = f'axle_{AXLES[index]}'
+            message.header.frame_id = contract.AXLE_FRAMES[index]
             message.header.stamp.sec, message.header.stamp.nanosec = divmod(
                 tracker.latest_stamp_ns, NANOSECONDS_PER_SECOND)
             message.wrench.force.z = float(tracker.rms_window_n)

@@ -40,13 +40,13 @@ from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from vt_dynamics.contract import IRREGULARITY_TOPIC, NANOSECONDS_PER_SECOND, TRACK_FRAME
 # The profile and its stamps live in the model layer, shared with `vt-dynamics make-profile`.
 from vt_dynamics.model.profile_source import build_profile, build_schedule, relative_stamps_ns
-from vt_dynamics.nodes.conversions import NANOSECONDS_PER_SECOND
 from vt_dynamics.nodes.runner import run_node
 from vt_dynamics.nodes.streams import publish_until_sent, stream_qos
 
-OUTPUT_TOPIC = 'track/irregularity'
+OUTPUT_TOPIC = IRREGULARITY_TOPIC
 #: Rate of the pacing timer [Hz]; each tick publishes all due samples.
 PACING_RATE_HZ = 500.0
 #: After the subscribers matched on our side, time for discovery to finish on theirs [s]:
@@ -140,7 +140,7 @@ class IrregularitySource(Node):
         self._start_ns = None
         self._matched_ns = None
         self._message = PointStamped()
-        self._message.header.frame_id = 'track'
+        self._message.header.frame_id = TRACK_FRAME
         self._publisher = self.create_publisher(
             PointStamped, OUTPUT_TOPIC,
             stream_qos(value('output_reliability'), value('output_depth'),
@@ -151,7 +151,8 @@ class IrregularitySource(Node):
         self._timer = self.create_timer(1.0 / PACING_RATE_HZ, self._on_tick)
         self.get_logger().info(
             f'profile of {len(self._chainage)} samples, chainage {chainage[0]:.2f} .. '
-            f'{chainage[-1]:.2f} m, {relative_ns[-1] / 1e9:.3f} s of travel from stamp '
+            f'{chainage[-1]:.2f} m, {relative_ns[-1] / NANOSECONDS_PER_SECOND:.3f} s of travel '
+            f'from stamp '
             f'{origin_ns} ns, time_scale {time_scale:g}')
         if self.wait_for_subscribers:
             self.get_logger().info(

@@ -28,6 +28,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.type_support import check_for_type_support
 
+from vt_dynamics.contract import NANOSECONDS_PER_SECOND
 from vt_dynamics.analysis.sequence import SequenceLossCounter
 
 #: Accepted spellings of the QoS reliability and history options.
@@ -165,7 +166,7 @@ class StreamReader:
         wait_set.clear_entities()
         for handle in self._handles:
             wait_set.add_subscription(handle)
-        wait_set.wait(int(timeout_s * 1e9))
+        wait_set.wait(int(timeout_s * NANOSECONDS_PER_SECOND))
         ready = set(wait_set.get_ready_entities('subscription'))
         return [index for index, handle in enumerate(self._handles) if handle.pointer in ready]
 

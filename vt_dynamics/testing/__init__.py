@@ -8,12 +8,14 @@ Import the pieces from here::
 
 and load the fixtures (``ros_env``, ``ros_probe``, ``start_node``) in a ``conftest.py`` with
 ``pytest_plugins = ['vt_dynamics.testing.fixtures']``. rclpy is imported lazily, so the
-measurement functions work without ROS.
+measurement functions work without ROS. What the product shares with the kit (node
+processes, domains, the background node) lives in :mod:`vt_dynamics.ros`; the measurements in
+:mod:`vt_dynamics.analysis.measure`.
 """
 
-from vt_dynamics.testing.measure import (count_loss, latency_stats, period_jitter,
-                                         real_time_factor)
-from vt_dynamics.testing.ros_env import allocate_domain_id, isolated_ros_env
+from vt_dynamics.analysis.measure import (count_loss, latency_stats, period_jitter,
+                                          real_time_factor)
+from vt_dynamics.ros.domain import allocate_domain_id, isolated_ros_env
 
 __all__ = ['allocate_domain_id', 'count_loss', 'isolated_ros_env', 'latency_stats',
            'NodeProcess', 'period_jitter', 'real_time_factor', 'RosProbe']
@@ -21,7 +23,7 @@ __all__ = ['allocate_domain_id', 'count_loss', 'isolated_ros_env', 'latency_stat
 
 def __getattr__(name):
     if name == 'NodeProcess':
-        from vt_dynamics.testing.node_process import NodeProcess
+        from vt_dynamics.ros.processes import NodeProcess
         return NodeProcess
     if name == 'RosProbe':
         from vt_dynamics.testing.probe import RosProbe

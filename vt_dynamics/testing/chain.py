@@ -12,13 +12,14 @@ from pathlib import Path
 import re
 import time
 
-from vt_dynamics.testing.measure import latest_status_values
-from vt_dynamics.testing.node_process import NodeProcess
+from vt_dynamics import contract
+from vt_dynamics.analysis.measure import latest_status_values
+from vt_dynamics.ros.processes import NodeProcess
 import yaml
 
 #: Topics the chain records (the defaults of ``vt-dynamics record`` less /diagnostics).
-FORCE_TOPICS = tuple(f'/wheel_force/axle_{axle}' for axle in range(1, 5))
-NODE_STATUS = 'dynamics_node: input stream'
+FORCE_TOPICS = contract.BAG_FORCE_TOPICS
+NODE_STATUS = 'dynamics_node' + contract.NODE_STATUS_SUFFIX
 
 
 @dataclass
@@ -54,7 +55,7 @@ def _recorded_counts(bag):
 
 def parse_record_lost(log_text):
     """Return ``{topic: lost}`` from record's summary line (topics without loss: 0)."""
-    line = [line for line in log_text.splitlines() if line.startswith('record: wrote ')][-1]
+    line = [line for line in log_text.splitlines() if line.startswith(contract.RECORD_SUMMARY_LOG)][-1]
     counts = {}
     for topic, count, lost in re.findall(r'(/[\w/]+): (\d+)(?: \(lost (\d+)\))?', line):
         counts[topic] = int(lost or 0)
@@ -109,7 +110,7 @@ def run_chain(probe, ros_env, bag, out_bag, rate, flow_control, log_dir, node_pa
     if history_options:
         params.update(input_history=history, output_history=history)
     params.update(node_params or {})
-    diagnostics = probe.collect('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray')
+    diagnostics = probe.collect(contract.DIAGNOSTICS_TOPIC, contract.DIAGNOSTICS_TYPE)
     processes = []
 
     def start(name, *args, params=None):
@@ -124,7 +125,7 @@ def run_chain(probe, ros_env, bag, out_bag, rate, flow_control, log_dir, node_pa
 
     try:
         node = start('dynamics_node', params=params)
-        node.wait_for_log('ready: ', timeout_s=60.0)
+        node.wait_for_log(contract.READY_LOG, timeout_s=60.0)
         recorder = None
         if record:
             history_args = ['--qos-history', history] if history_options else []
@@ -132,7 +133,7 @@ def run_chain(probe, ros_env, bag, out_bag, rate, flow_control, log_dir, node_pa
                              *history_args, *record_args)
         if monitor_params is not None:
             monitor = start('force_monitor', params=dict(monitor_params))
-            monitor.wait_for_log('ready: ', timeout_s=60.0)
+            monitor.wait_for_log(contract.READY_LOG, timeout_s=60.0)
         # The node's writers must have matched the recorder before the replay starts.
         if record and not probe.wait_until(lambda: int((latest_status_values(
                 diagnostics.messages(), NODE_STATUS) or {}).get('output_subscribers', 0))
@@ -144,7 +145,7 @@ def run_chain(probe, ros_env, bag, out_bag, rate, flow_control, log_dir, node_pa
         if flow_control:
             replay_args.append('--flow-control')
         # Every input sample accounted for by the node (accepted, rejected or lost) ...
-        n_input = _recorded_counts(Path(bag)).get('/track/irregularity')
+        n_input = _recorded_counts(Path(bag)).get(contract.BAG_IRREGULARITY_TOPIC)
 
         def settled():
             values = latest_status_values(diagnostics.messages(), NODE_STATUS) or {}

@@ -16,9 +16,9 @@ Load them with ``pytest_plugins = ['vt_dynamics.testing.fixtures']`` in a ``conf
 
 import pytest
 
-from vt_dynamics.testing.node_process import kill_all, NodeProcess
+from vt_dynamics.ros.domain import isolated_ros_env, use_localhost_discovery
+from vt_dynamics.ros.processes import kill_all, NodeProcess
 from vt_dynamics.testing.probe import RosProbe
-from vt_dynamics.testing.ros_env import isolated_ros_env, use_localhost_discovery
 
 
 @pytest.fixture(scope='session', autouse=True)

@@ -1,0 +1,129 @@
+"""
+The package's contract with the programs around it, in one place and free of ROS.
+
+Topic names, message types, frame ids, stamp conversions, diagnostics levels and key names,
+and the log lines that other code waits for. The nodes, the CLI, the test kit, the tests and
+the README examples take them from here: change a name here and every side follows.
+
+Topic names are relative (they resolve in the node's namespace, so two vehicles run side by
+side in ``/train_a`` and ``/train_b``), except ``/diagnostics`` and ``/clock``, which ROS tools
+expect at the root. :func:`absolute` gives the name a topic has in a namespace, as bags and
+``ros2 topic`` show it.
+"""
+
+#: Nanoseconds per second (stamps are integer nanoseconds throughout the package).
+NANOSECONDS_PER_SECOND = 1_000_000_000
+
+#: Axle numbers, front to rear (REP 103 x forward: axle 1 leads).
+AXLES = (1, 2, 3, 4)
+
+# --- Topics -------------------------------------------------------------------------------
+#: Input of the dynamics node: vertical irregularity samples (x = chainage [m], z = up [m]).
+IRREGULARITY_TOPIC = 'track/irregularity'
+#: Dynamic wheel/rail force Delta Q per axle (force.z [N], positive pressing the rail).
+FORCE_TOPICS = tuple(f'wheel_force/axle_{axle}' for axle in AXLES)
+#: How documentation and parameter descriptions name any one of them.
+FORCE_TOPIC_FAMILY = 'wheel_force/axle_N'
+#: All four axles, every published step of one input sample per message (see io/cdr.py).
+BATCH_TOPIC = 'wheel_force/batch'
+#: The force monitor's sliding RMS of Delta Q per axle.
+RMS_TOPICS = tuple(f'{topic}/rms' for topic in FORCE_TOPICS)
+#: The force monitor's one-sided PSD of Delta Q per axle.
+PSD_TOPICS = tuple(f'{topic}/psd' for topic in FORCE_TOPICS)
+#: ROS diagnostics (root namespace by convention).
+DIAGNOSTICS_TOPIC = '/diagnostics'
+#: Simulated time published by ``replay --clock`` (root namespace by convention).
+CLOCK_TOPIC = '/clock'
+
+
+def absolute(topic, namespace='/'):
+    """
+    Return the fully qualified name of ``topic`` in ``namespace``.
+
+    >>> absolute('track/irregularity')
+    '/track/irregularity'
+    >>> absolute('wheel_force/batch', '/train_a')
+    '/train_a/wheel_force/batch'
+    >>> absolute('/diagnostics', '/train_a')
+    '/diagnostics'
+    """
+    if topic.startswith('/'):
+        return topic
+    return namespace.rstrip('/') + '/' + topic
+
+
+#: The topics as bags recorded in the root namespace hold them.
+BAG_IRREGULARITY_TOPIC = absolute(IRREGULARITY_TOPIC)
+BAG_FORCE_TOPICS = tuple(absolute(topic) for topic in FORCE_TOPICS)
+BAG_BATCH_TOPIC = absolute(BATCH_TOPIC)
+#: What ``record`` records by default: the model's input, its forces and the diagnostics.
+RECORDED_TOPICS = (BAG_IRREGULARITY_TOPIC,) + BAG_FORCE_TOPICS + (DIAGNOSTICS_TOPIC,)
+
+# --- Message types ------------------------------------------------------------------------
+IRREGULARITY_TYPE = 'geometry_msgs/msg/PointStamped'
+FORCE_TYPE = 'geometry_msgs/msg/WrenchStamped'
+BATCH_TYPE = 'trajectory_msgs/msg/JointTrajectory'
+RMS_TYPE = 'geometry_msgs/msg/WrenchStamped'
+PSD_TYPE = 'std_msgs/msg/Float64MultiArray'
+DIAGNOSTICS_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
+CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
+
+# --- Frame ids ----------------------------------------------------------------------------
+#: Frame of the irregularity samples (x along the track).
+TRACK_FRAME = 'track'
+#: Frame of each axle's force message.
+AXLE_FRAMES = tuple(f'axle_{axle}' for axle in AXLES)
+#: Frame of the batched force message (joint names are the axle frames).
+VEHICLE_FRAME = 'vehicle'
+
+
+# --- Stamps -------------------------------------------------------------------------------
+def stamp_to_ns(stamp):
+    """Return a ``builtin_interfaces/Time`` (anything with ``sec``, ``nanosec``) in ns."""
+    return stamp.sec * NANOSECONDS_PER_SECOND + stamp.nanosec
+
+
+def ns_to_sec_nanosec(stamp_ns):
+    """
+    Split integer nanoseconds into ``(sec, nanosec)`` as a ``builtin_interfaces/Time`` has.
+
+    >>> ns_to_sec_nanosec(1_500_000_001)
+    (1, 500000001)
+    """
+    return divmod(int(stamp_ns), NANOSECONDS_PER_SECOND)
+
+
+# --- Diagnostics --------------------------------------------------------------------------
+#: ``diagnostic_msgs/DiagnosticStatus`` levels.
+OK, WARN, ERROR, STALE = 0, 1, 2, 3
+#: Suffix of the dynamics node's status name (``<node name>: input stream``).
+NODE_STATUS_SUFFIX = ': input stream'
+#: Diagnostics keys read by other programs (the kit, the demo, the benchmarks).
+ACCEPTED = 'accepted'
+PUBLISHED_STEPS = 'published_steps'
+INPUT_LOST = 'input_lost'
+INPUT_LOSS_EVENTS = 'input_loss_events'
+INPUT_MISSED_AT_START = 'input_missed_at_start'
+INPUT_RECEIVED = 'input_received'
+MALFORMED_INPUTS = 'malformed_inputs'
+OUTPUT_RETRIES = 'output_retries'
+BATCH_MESSAGES = 'batch_messages'
+STATE_FAULTS = 'state_faults'
+IMPLIED_SPEED = 'implied_speed_mps'
+RECEIVED = 'received'
+MATCHED_TOPICS = 'matched_topics'
+SUBSCRIBED_TOPICS = 'subscribed_topics'
+RMS_WINDOW = 'rms_window_n'
+RMS_RUN = 'rms_run_n'
+PREDICTED_SIGMA = 'predicted_sigma_n'
+
+# --- Log lines other code waits for --------------------------------------------------------
+#: Every node logs a line starting with this once its topics exist.
+READY_LOG = 'ready: '
+#: ``record`` ends with a line starting with this (messages written, loss per topic).
+RECORD_SUMMARY_LOG = 'record: wrote '
+
+
+def rejection_log(kind):
+    """Return the part of the dynamics node's warning that names a rejection ``kind``."""
+    return f'of kind {kind}'
