@@ -44,7 +44,8 @@ def register(subparsers):
     replay.add_argument('--rate', type=float, default=1.0,
                         help='playback speed factor, > 0 (2 = twice as fast; default 1)')
     replay.add_argument('--clock', action='store_true',
-                        help='publish /clock (rosgraph_msgs/Clock) at the bag time, '
+                        help=f'publish {contract.CLOCK_TOPIC} ({contract.CLOCK_TYPE}) at the '
+                             'bag time, '
                              'with every message and at >= 100 Hz between')
     replay.add_argument('--start', type=float, default=0.0, metavar='S',
                         help='skip the first S seconds of bag time (default 0)')
@@ -58,8 +59,8 @@ def register(subparsers):
                              'keep-all subscriber; --rate becomes an upper bound and the '
                              'summary says which rate was reached')
     replay.add_argument('--wait-subscribers', type=int, default=0, metavar='N',
-                        help='before starting, wait until every topic (and /clock with '
-                             '--clock) has N subscribers')
+                        help='before starting, wait until every topic (and '
+                             f'{contract.CLOCK_TOPIC} with --clock) has N subscribers')
     replay.add_argument('--wait-timeout', type=float, default=10.0, metavar='S',
                         help='longest wait for subscribers [s] (default 10); then start '
                              'anyway with a warning. Once they are there, replay waits '
