@@ -72,8 +72,8 @@ def test_module_discovery_sees_the_layers():
     for layer in PRODUCT_LAYERS + ('ros', 'testing'):
         assert f'vt_dynamics.{layer}' in names
     # The import parser resolves relative imports (the model layer uses them).
-    engine = dict(modules())['vt_dynamics.model.engine']
-    assert 'vt_dynamics.model.state_space' in imports_of('vt_dynamics.model.engine', engine)
+    modes = dict(modules())['vt_dynamics.model.modes']
+    assert 'vt_dynamics.model.assembly' in imports_of('vt_dynamics.model.modes', modes)
 
 
 @pytest.mark.parametrize('name,path', modules(), ids=[name for name, _ in modules()])

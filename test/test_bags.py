@@ -8,7 +8,8 @@ from ruamel.yaml import YAML
 
 from vt_dynamics.io.bags import (bag_summary, BagError, BagWriter, FORCE_TOPICS,
                                  iter_raw_messages, read_forces, read_irregularity,
-                                 RecordingWriter, write_forces, write_irregularity)
+                                 write_forces, write_irregularity)
+from vt_dynamics.io.recording import RecordingWriter
 
 N_SAMPLES = 50
 T0_NS = 1_700_000_000_000_000_000

@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 from std_msgs.msg import Float64MultiArray
 
+from vt_dynamics.analysis.axle_tracker import AxleTracker
 from vt_dynamics.analysis.running import SlidingRms
 from vt_dynamics.analysis.spectra import band_power, unpack_spectrum, welch_psd
-from vt_dynamics.nodes.force_monitor import AxleTracker
 
 NS = 1_000_000_000
 FORCE_TOPICS = [f'/wheel_force/axle_{axle}' for axle in range(1, 5)]

@@ -17,8 +17,9 @@ import time
 
 from vt_dynamics import contract
 from vt_dynamics.cli.main import CliError
-from vt_dynamics.io.bags import (bag_topics, BagError, iter_raw_messages, RecordingWriter,
-                                 STORAGES, typestore)
+from vt_dynamics.io.bags import (bag_topics, BagError, iter_raw_messages, STORAGES,
+                                 typestore)
+from vt_dynamics.io.recording import RecordingWriter
 # The one settle rule for "matched on our side, give the other side a moment".
 from vt_dynamics.ros.domain import MATCH_SETTLE_S
 
@@ -166,7 +167,8 @@ def run_replay(args):
         node = rclpy.create_node('vt_dynamics_replay', context=context)
         publishers = {topic: node.create_publisher(message_class(topic_types[topic]), topic, qos)
                       for topic in selected}
-        clock_publisher = node.create_publisher(Clock, contract.CLOCK_TOPIC, qos) if args.clock else None
+        clock_publisher = (node.create_publisher(Clock, contract.CLOCK_TOPIC, qos)
+                           if args.clock else None)
         with _StopFlag() as stop:
             waited = dict(publishers)
             if clock_publisher is not None:
@@ -207,7 +209,8 @@ def _wait_for_acks(publishers, clock_publisher):
     deadline = time.monotonic() + ACK_TIMEOUT_S
     for publisher in waited:
         remaining_s = max(0.0, deadline - time.monotonic())
-        if not publisher.wait_for_all_acked(Duration(nanoseconds=int(remaining_s * contract.NANOSECONDS_PER_SECOND))):
+        remaining_ns = int(remaining_s * contract.NANOSECONDS_PER_SECOND)
+        if not publisher.wait_for_all_acked(Duration(nanoseconds=remaining_ns)):
             print(f'replay: warning: {publisher.topic_name} not acknowledged by every '
                   f'subscriber within {ACK_TIMEOUT_S} s', file=sys.stderr)
 
@@ -255,7 +258,8 @@ def _replay_once(args, start_ns, topics, publishers, clock_publisher, clock_clas
         while True:
             now = time.monotonic()
             if clock_publisher is not None and now - last_clock_wall >= CLOCK_PERIOD_S:
-                publish_clock(min(bag_ns, t0_bag + int((now - t0_wall) * args.rate * contract.NANOSECONDS_PER_SECOND)))
+                elapsed_bag_ns = int((now - t0_wall) * args.rate * contract.NANOSECONDS_PER_SECOND)
+                publish_clock(min(bag_ns, t0_bag + elapsed_bag_ns))
                 last_clock_wall = now
             remaining = due_wall - now
             if remaining <= 0:

@@ -104,7 +104,8 @@ def _run_make_profile(args):
     speed = _speed_profile(args.speed_profile) if args.speed_profile else None
     schedule = build_schedule(args.speed_kmh / 3.6, speed and [v for p in speed for v in p],
                               float(chainage[0]))
-    stamps = int(round(args.stamp_origin_s * NANOSECONDS_PER_SECOND)) + relative_stamps_ns(schedule, chainage)
+    origin_ns = int(round(args.stamp_origin_s * NANOSECONDS_PER_SECOND))
+    stamps = origin_ns + relative_stamps_ns(schedule, chainage)
     with BagWriter(out, storage=args.storage, overwrite=args.overwrite) as bag:
         write_irregularity(bag, stamps, chainage, z_up, topic=args.topic)
     duration = (stamps[-1] - stamps[0]) * 1e-9

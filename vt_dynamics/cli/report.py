@@ -7,31 +7,21 @@ saved under a temporary name in the target folder and renamed at the end.
 
 import io
 import math
-import os
-import tempfile
 
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 import numpy as np
 
 from vt_dynamics.analysis.spectra import welch_psd
+from vt_dynamics.files import atomic_write
 
 #: Longest Welch segment of the report [s]; shorter traces use a quarter of their length.
 REPORT_SEGMENT_S = 2.0
 
 
 def atomic_write_bytes(path, data):
-    """Write ``data`` to ``path`` through a temporary file in the same folder."""
-    directory = os.path.dirname(os.path.abspath(path))
-    handle, temp_path = tempfile.mkstemp(prefix='.tmp-', dir=directory)
-    try:
-        with os.fdopen(handle, 'wb') as stream:
-            stream.write(data)
-        os.replace(temp_path, path)
-    except BaseException:
-        if os.path.exists(temp_path):
-            os.unlink(temp_path)
-        raise
+    """Write ``data`` to ``path`` atomically (:func:`vt_dynamics.files.atomic_write`)."""
+    atomic_write(path, bytes(data))
 
 
 def write_force_report(path, traces, predicted_sigma_n, title):

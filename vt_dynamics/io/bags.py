@@ -17,7 +17,6 @@ Every failure at this boundary is raised as :class:`BagError` (a ``ValueError``)
 one-line message; rosbags' own exceptions are translated.
 """
 
-import io
 import os
 from pathlib import Path
 import shutil
@@ -25,11 +24,8 @@ import tempfile
 
 import numpy as np
 from rosbags.highlevel import AnyReader
-from rosbags.interfaces import ConnectionExtRosbag2
 from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.typesys import get_typestore, Stores
-from ruamel.yaml import YAML
 
 from vt_dynamics import contract
 from vt_dynamics.contract import FORCE_TYPE, IRREGULARITY_TYPE  # noqa: F401 (re-exported)
@@ -38,9 +34,6 @@ IRREGULARITY_TOPIC = contract.BAG_IRREGULARITY_TOPIC
 FORCE_TOPICS = contract.BAG_FORCE_TOPICS
 STORAGES = ('mcap', 'sqlite3')
 BAG_VERSION = 9
-#: rosbags' mcap writer closes a chunk by itself above 1 MiB; the recording writer closes it
-#: (and writes a footer) a little before, so that the file never lacks a footer between flushes.
-_MCAP_CHUNK_LIMIT_BYTES = 2**20 - 2**16
 
 _TYPESTORE = None
 
@@ -470,151 +463,3 @@ def bag_topics(path):
     with _Reading(path) as bag:
         count = sum(conn.msgcount for conn in bag.reader.connections)
         return bag.topics(), (bag.reader.start_time if count else None)
-
-
-class RecordingWriter:
-    """
-    Write a bag in place, durable against kills: always a readable bag on disk.
-
-    Used by ``vt-dynamics record``. Unlike :class:`BagWriter` the folder exists from the start:
-    :meth:`flush` (call it about once a second) commits the storage (sqlite3 transaction /
-    closed mcap chunk followed by a provisional footer) and then replaces ``metadata.yaml``
-    atomically, so a SIGKILL loses only what arrived after the last flush. A kill landing
-    inside the flush itself (a few milliseconds) can still tear the storage file.
-
-    Parameters
-    ----------
-    path : str or pathlib.Path
-        Output bag folder; must not exist.
-    storage : str
-        ``'mcap'`` or ``'sqlite3'``.
-
-    """
-
-    def __init__(self, path, storage='mcap'):
-        self.path = _check_output_path(path)
-        self.storage = storage
-        plugin = _storage_plugin(storage)
-        if self.path.exists():
-            raise BagError(f'output {str(self.path)!r} exists')
-        try:
-            self._writer = Writer(self.path, version=BAG_VERSION, storage_plugin=plugin)
-            self._writer.open()
-        except Exception as exc:
-            raise BagError(f'cannot create bag {str(self.path)!r}: {_one_line(exc)}') from None
-        self._connections = {}
-        self._last_stamp_ns = 0
-        storage_writer = self._writer.storage
-        if storage == 'sqlite3':
-            # A transaction larger than the page cache spills into the database file before
-            # commit; readers open it immutable (ignoring the journal), so keep it in memory.
-            storage_writer.conn.execute('PRAGMA cache_size = -262144')
-        self.flush()
-
-    def add_topic(self, topic, msgtype, offered_qos_profiles=()):
-        """Register ``topic``; ``offered_qos_profiles`` is a sequence of rosbags ``Qos``."""
-        if topic not in self._connections:
-            self._connections[topic] = self._writer.add_connection(
-                topic, msgtype, typestore=typestore(),
-                offered_qos_profiles=list(offered_qos_profiles))
-        return self._connections[topic]
-
-    def has_topic(self, topic):
-        """Return whether ``topic`` is registered."""
-        return topic in self._connections
-
-    def set_custom_data(self, custom_data):
-        """Set ``custom_data`` of ``metadata.yaml`` (``{str: str}``), written at each flush."""
-        for key, value in custom_data.items():
-            self._writer.set_custom_data(str(key), str(value))
-
-    def write_raw(self, topic, stamp_ns, data):
-        """
-        Write serialized ``data`` at bag time ``stamp_ns`` [ns].
-
-        Bag times are forced non-decreasing (a clock step back would make an unindexed mcap
-        unreadable).
-        """
-        stamp_ns = max(int(stamp_ns), self._last_stamp_ns)
-        self._last_stamp_ns = stamp_ns
-        storage_writer = self._writer.storage
-        if self.storage == 'mcap' and \
-                storage_writer.chunk.bio.tell() + len(data) > _MCAP_CHUNK_LIMIT_BYTES:
-            self._flush_storage()
-        self._writer.write(self._connections[topic], stamp_ns, data)
-
-    def counts(self):
-        """Return ``{topic: messages written}``."""
-        return {topic: self._writer.counts[conn.id] for topic, conn in self._connections.items()}
-
-    def _flush_storage(self):
-        storage_writer = self._writer.storage
-        if self.storage == 'sqlite3':
-            storage_writer.conn.commit()
-            return
-        if storage_writer.chunk.bio.tell():
-            storage_writer.close_chunk()
-        # A provisional footer without summary: readers then scan the records. The next chunk
-        # (or the final summary written by close()) overwrites it.
-        footer_at = storage_writer.bio.tell()
-        footer = io.BytesIO()
-        footer.write(b'\x02')
-        footer.write((20).to_bytes(8, 'little'))
-        footer.write(bytes(20))
-        footer.write(b'\x89MCAP\x30\r\n')
-        storage_writer.bio.write(footer.getvalue())
-        storage_writer.bio.flush()
-        storage_writer.bio.seek(footer_at)
-
-    def _metadata_text(self):
-        writer = self._writer
-        count = sum(writer.counts.values())
-        start = writer.min_timestamp if count else 0
-        duration = max(0, writer.max_timestamp - writer.min_timestamp) if count else 0
-        file_name = writer.storage.path.name
-        metadata = {'rosbag2_bagfile_information': {
-            'version': BAG_VERSION,
-            'storage_identifier': self.storage,
-            'relative_file_paths': [file_name],
-            'duration': {'nanoseconds': duration},
-            'starting_time': {'nanoseconds_since_epoch': start},
-            'message_count': count,
-            'topics_with_message_count': [
-                {'topic_metadata': {
-                    'name': conn.topic,
-                    'type': conn.msgtype,
-                    'serialization_format': conn.ext.serialization_format,
-                    'offered_qos_profiles': dump_qos_v9(conn.ext.offered_qos_profiles),
-                    'type_description_hash': conn.digest},
-                 'message_count': writer.counts[conn.id]}
-                for conn in writer.connections if isinstance(conn.ext, ConnectionExtRosbag2)],
-            'compression_format': '',
-            'compression_mode': '',
-            'files': [{'path': file_name,
-                       'starting_time': {'nanoseconds_since_epoch': start},
-                       'duration': {'nanoseconds': duration},
-                       'message_count': count}],
-            'custom_data': writer.custom_data or None,
-            'ros_distro': 'rosbags',
-        }}
-        stream = io.StringIO()
-        yaml = YAML(typ='safe')
-        yaml.default_flow_style = False
-        yaml.dump(metadata, stream)
-        return stream.getvalue()
-
-    def flush(self):
-        """Commit what was written so far and rewrite ``metadata.yaml`` atomically."""
-        self._flush_storage()
-        metadata_path = self.path / 'metadata.yaml'
-        partial = self.path / '.metadata.yaml.partial'
-        with open(partial, 'w', encoding='utf-8') as stream:
-            stream.write(self._metadata_text())
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(partial, metadata_path)
-
-    def close(self):
-        """Finish the bag (mcap summary / sqlite3 commit and final ``metadata.yaml``)."""
-        if self._writer.storage is not None:
-            self._writer.close()

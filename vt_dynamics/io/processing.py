@@ -8,16 +8,15 @@ plus a copy of the input messages, and is written atomically.
 """
 
 from dataclasses import dataclass, field
-import os
 from pathlib import Path
-import tempfile
 import time
 
 import numpy as np
 
+from vt_dynamics.contract import NANOSECONDS_PER_SECOND
+from vt_dynamics.files import atomic_output
 from vt_dynamics.io.bags import BagError, BagWriter, FORCE_TOPICS, FORCE_TYPE
 from vt_dynamics.io.bags import IRREGULARITY_TOPIC, IRREGULARITY_TYPE, iter_raw_messages
-from vt_dynamics.contract import NANOSECONDS_PER_SECOND
 from vt_dynamics.io.bags import read_irregularity
 from vt_dynamics.model.engine import InputLimits, StreamingEngine
 
@@ -197,18 +196,9 @@ def process_bag(in_bag, out_bag, params, rate_hz=1000.0, topic=IRREGULARITY_TOPI
 
 def write_forces_csv(path, stamps_ns, forces_n):
     """Write ``stamp_ns,force_axle_1_n,...`` rows atomically (temp file, then rename)."""
-    path = Path(path)
-    handle, temp = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.partial',
-                                    dir=path.parent if str(path.parent) else '.')
-    try:
-        with os.fdopen(handle, 'w', encoding='utf-8') as stream:
-            stream.write('stamp_ns,force_axle_1_n,force_axle_2_n,force_axle_3_n,'
-                         'force_axle_4_n\n')
-            table = np.column_stack([np.asarray(stamps_ns, dtype=np.int64).astype(object),
-                                     forces_n.astype(object)])
-            stream.writelines(
-                f'{row[0]},{row[1]!r},{row[2]!r},{row[3]!r},{row[4]!r}\n' for row in table)
-        os.replace(temp, path)
-    except BaseException:
-        os.unlink(temp)
-        raise
+    with atomic_output(path) as stream:
+        stream.write('stamp_ns,force_axle_1_n,force_axle_2_n,force_axle_3_n,force_axle_4_n\n')
+        table = np.column_stack([np.asarray(stamps_ns, dtype=np.int64).astype(object),
+                                 forces_n.astype(object)])
+        stream.writelines(
+            f'{row[0]},{row[1]!r},{row[2]!r},{row[3]!r},{row[4]!r}\n' for row in table)

@@ -19,6 +19,12 @@ numbers cannot drift apart::
 - Nothing is output until the profile covers the whole vehicle; the model then starts from the
   static equilibrium of the first input, so no start-up step is injected.
 - Bad samples are rejected and counted by kind; a gap starts a clean re-synchronisation.
+
+Twin paths, kept on purpose: :meth:`StreamingEngine.push_sample` (one sample, scalar code: the
+live node's call) and :meth:`StreamingEngine.push` (arrays, vectorised: bags and studies)
+compute the same forces; the live path is what the node publishes bit for bit, the batch path
+agrees to round-off (1e-8 N). ``test_forces_fixture`` holds each to a stored fixture and
+``test_engine`` holds them to each other. Parts: :mod:`.force_model`, :mod:`.profile_window`.
 """
 
 import bisect
@@ -28,7 +34,19 @@ import math
 import numpy as np
 
 from vt_dynamics.contract import NANOSECONDS_PER_SECOND
-from .state_space import continuous_state_space, discretise_bilinear
+
+# The engine's parts, importable from here as before they had their own modules.
+from .force_model import (DiscreteForceModel, EngineError, rate_to_period_ns,  # noqa: F401
+                          SHORT_BLOCK_MAX_STEPS)
+from .profile_window import (ProfileWindow, SPLINE_LAG_SAMPLES,  # noqa: F401
+                             SPLINE_START_SAMPLES)
+
+#: At most this many samples from the scan position are checked one by one with scalar code
+#: (the live path: one sample per message), where numpy's per-call overhead dominates.
+SCALAR_SCAN_MAX_SAMPLES = 8
+#: Samples checked per vectorised chunk of a bulk push: bounds the temporaries, and a bad
+#: sample is found within one chunk.
+SCAN_CHUNK_SAMPLES = 4096
 
 #: Kinds of rejected samples, as counted and reported.
 REJECTION_KINDS = (
@@ -44,10 +62,6 @@ RESYNC_KINDS = ('gap',)
 #: Counted in samples, not events: input that never reached the engine (a transport loss
 #: reported by :meth:`StreamingEngine.mark_input_lost`); the next sample re-synchronises.
 INPUT_LOST = 'input_lost'
-
-
-class EngineError(ValueError):
-    """Invalid engine configuration (rate, limits)."""
 
 
 @dataclass(frozen=True)
@@ -80,454 +94,6 @@ class InputLimits:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
                     math.isfinite(value) and value > 0.0):
                 raise EngineError(f'{name} = {value!r} must be a positive finite number')
-
-
-def rate_to_period_ns(rate_hz):
-    """
-    Step period [ns] of an internal rate; the rate must give a whole number of nanoseconds.
-
-    Output stamps are exact integers t0 + k * dt, so a rate like 3 kHz (333333.33 ns) is refused
-    rather than silently drifting.
-    """
-    if isinstance(rate_hz, bool) or not isinstance(rate_hz, (int, float)) or not (
-            math.isfinite(rate_hz) and 1.0 <= rate_hz <= 100_000.0):
-        raise EngineError(f'rate_hz = {rate_hz!r} must be a number in [1, 100000] Hz')
-    period = NANOSECONDS_PER_SECOND / float(rate_hz)
-    if abs(period - round(period)) > 1e-3:
-        raise EngineError(
-            f'rate_hz = {rate_hz!r} gives a step of {period!r} ns; choose a rate whose period '
-            'is a whole number of nanoseconds (e.g. 500, 1000, 2000, 4000 Hz)')
-    return int(round(period))
-
-
-#: Blocks up to this many steps use a cached lifted form of their own length (live path).
-SHORT_BLOCK_MAX_STEPS = 16
-
-
-class DiscreteForceModel:
-    """
-    The Tustin-discretised model with its state, stepped over blocks of inputs.
-
-    Long blocks use a block-lifted recursion (the state carried only at block boundaries, the
-    outputs inside a block from the Markov parameters as one matrix product), short ones the
-    direct state update; both are exact to round-off.
-
-    Inputs are eta_1..4 [m, positive down, the paper's convention], shape (n, 4); outputs the
-    per-wheel dynamic forces Delta Q_1..4 [N], shape (n, 4).
-    """
-
-    def __init__(self, params, dt_s, block_length=64):
-        """Discretise ``params`` at step ``dt_s`` [s]; the state starts at rest."""
-        if int(block_length) < 2:
-            raise EngineError(f'block_length = {block_length!r} must be at least 2')
-        self.block_length = int(block_length)
-        self.dt_s = float(dt_s)
-        self._x = None
-        self._x_prev = None
-        self._u_prev = None
-        self._build(params)
-        self.reset()
-
-    def _build(self, params):
-        self.params = params
-        self._short_blocks = {}
-        self.continuous = continuous_state_space(params)
-        self.discrete = discretise_bilinear(self.continuous, self.dt_s)
-        d = self.discrete
-        # [y; x_next] = [[C, D], [A, B]] [x; u]: one matrix-vector product per direct step.
-        self._stacked = np.block([[d.c, d.d], [d.a, d.b]])
-        self._lifted = None
-
-    @property
-    def n_states(self):
-        """Return the number of states."""
-        return self.discrete.n_states
-
-    def reset(self):
-        """Put the state at rest (all coordinates and velocities zero)."""
-        self._x = np.zeros(self.n_states)
-        self._x_prev = None
-        self._u_prev = None
-        self._last_block = None
-
-    def start_at_equilibrium(self, eta_m, eta_rate_mps=None):
-        """
-        Start from the quasi-static state that follows the input eta [m] (shape (4,)).
-
-        Displacements are the static equilibrium under eta; velocities the static response to
-        the input rate eta' [m/s] (shape (4,), default 0). A train entering the simulation at
-        speed has its wheelsets moving with the rail: starting them at rest would hit the
-        stiff contact with the full velocity mismatch, a start transient of several kN.
-        """
-        eta = np.asarray(eta_m, dtype=float)
-        rate = np.zeros(4) if eta_rate_mps is None else np.asarray(eta_rate_mps, dtype=float)
-        a, b = self.continuous.a, self.continuous.b
-        n = self.n_states // 2
-        # Static equilibrium of x' = A x + B u with x = (q, 0): A[n:, :n] q + B[n:] u = 0.
-        static_map = -np.linalg.solve(a[n:, :n], b[n:])
-        physical = np.concatenate([static_map @ eta, static_map @ rate])
-        m = np.eye(self.n_states) - 0.5 * self.dt_s * a
-        self._x = m @ physical - 0.5 * self.dt_s * (b @ eta)
-        self._x_prev = None
-        self._u_prev = eta.copy()
-        self._last_block = None
-
-    @property
-    def state(self):
-        """Copy of the discrete state x_d[k] (the state before the next step)."""
-        return self._x.copy()
-
-    def physical_state(self):
-        """
-        Continuous state (q, q') at the last step taken, or None before any step.
-
-        The Tustin realisation's state is shifted by the input: x = M^-1 (x_d + dt/2 B u) with
-        M = I - A dt/2. Rebuilding from this keeps the trajectory, hence the forces, continuous.
-        """
-        x_prev = self._previous_state()
-        if x_prev is None:
-            return None
-        a, b = self.continuous.a, self.continuous.b
-        m = np.eye(self.n_states) - 0.5 * self.dt_s * a
-        return np.linalg.solve(m, x_prev + 0.5 * self.dt_s * (b @ self._u_prev))
-
-    def _previous_state(self):
-        """x_d[k-1] of the last step taken; a short lifted block is re-stepped to get it."""
-        if self._last_block is not None:
-            x, u = self._last_block
-            d = self.discrete
-            for k in range(u.shape[0] - 1):
-                x = d.a @ x + d.b @ u[k]
-            self._x_prev, self._last_block = x, None
-        return self._x_prev
-
-    def rebuild(self, params):
-        """
-        Switch to new parameters mid-run without a jump in the forces.
-
-        The last step is re-taken with the new discrete model from the physical state at that
-        step, so the new model continues the same physical trajectory.
-        """
-        physical = self.physical_state()
-        u_prev = self._u_prev
-        self._build(params)
-        if physical is None:
-            self.reset()
-            return
-        a, b = self.continuous.a, self.continuous.b
-        m = np.eye(self.n_states) - 0.5 * self.dt_s * a
-        x_prev = m @ physical - 0.5 * self.dt_s * (b @ u_prev)
-        self._x_prev = x_prev
-        self._last_block = None
-        self._x = self.discrete.a @ x_prev + self.discrete.b @ u_prev
-
-    def _lifted_matrices(self):
-        if self._lifted is None:
-            self._lifted = self._lifted_for(self.block_length)
-        return self._lifted
-
-    def _lifted_for(self, block):
-        """Markov (Toeplitz), observability, reachability and transition matrices of a block."""
-        d = self.discrete
-        n_out, n_in = d.c.shape[0], d.b.shape[1]
-        powers = [np.eye(self.n_states)]
-        for _ in range(block):
-            powers.append(d.a @ powers[-1])
-        markov = [d.d] + [d.c @ powers[i - 1] @ d.b for i in range(1, block)]
-        toeplitz = np.zeros((block * n_out, block * n_in))
-        for row in range(block):
-            for col in range(row + 1):
-                toeplitz[row * n_out:(row + 1) * n_out,
-                         col * n_in:(col + 1) * n_in] = markov[row - col]
-        observability = np.vstack([d.c @ powers[r] for r in range(block)])
-        reachability = np.hstack([powers[block - 1 - c] @ d.b for c in range(block)])
-        # Stored transposed so the products below are row-major GEMMs over all blocks.
-        return (np.ascontiguousarray(toeplitz.T), np.ascontiguousarray(observability.T),
-                np.ascontiguousarray(reachability.T), powers[block])
-
-    def run(self, eta_m):
-        """
-        Step the model over a block of inputs.
-
-        Parameters
-        ----------
-        eta_m : array_like
-            Irregularity under axles 1..4 at consecutive steps [m], shape (n, 4).
-
-        Returns
-        -------
-        numpy.ndarray
-            Delta Q_1..4 [N], shape (n, 4).
-
-        """
-        u = np.asarray(eta_m, dtype=float)
-        if u.ndim != 2 or u.shape[1] != 4:
-            raise ValueError(f'eta_m must have shape (n, 4), got {u.shape}')
-        n = u.shape[0]
-        forces = np.empty((n, 4))
-        if n == 0:
-            return forces
-        if n <= SHORT_BLOCK_MAX_STEPS:
-            return self._run_short(u)
-        block = self.block_length
-        # Keep at least the final step for the direct update, so x_d[n-1] is known exactly
-        # (a parameter rebuild re-takes the last step from it).
-        n_lifted = ((n - 1) // block) * block
-        if n_lifted:
-            forces[:n_lifted] = self._run_lifted(u[:n_lifted])
-        stacked = self._stacked
-        n_states = self.n_states
-        joint = np.empty(n_states + 4)
-        x_prev = self._x_prev
-        joint[:n_states] = self._x
-        for k in range(n_lifted, n):
-            joint[n_states:] = u[k]
-            x_prev = joint[:n_states].copy()
-            result = stacked @ joint
-            forces[k] = result[:4]
-            joint[:n_states] = result[4:]
-        self._x, self._x_prev, self._u_prev = joint[:n_states].copy(), x_prev, u[-1].copy()
-        self._last_block = None
-        return forces
-
-    def _run_short(self, u):
-        """
-        Step a short block (the live path: a few steps per sample) in lifted form.
-
-        Two small matrix products instead of a Python loop over the steps, whose per-step
-        overhead dominates at this size. The state before the last step, needed only by a
-        parameter rebuild, is re-derived on demand from the block kept here.
-        """
-        n = u.shape[0]
-        matrices = self._short_blocks.get(n)
-        if matrices is None:
-            matrices = self._short_blocks[n] = self._lifted_for(n)
-        toeplitz_t, observability_t, reachability_t, transition = matrices
-        flat = u.reshape(4 * n)
-        x = self._x
-        forces = (x @ observability_t + flat @ toeplitz_t).reshape(n, 4)
-        self._last_block = (x, u.copy())
-        self._x = transition @ x + flat @ reachability_t
-        self._x_prev = None
-        self._u_prev = u[-1].copy()
-        return forces
-
-    def _run_lifted(self, u):
-        toeplitz_t, observability_t, reachability_t, transition = self._lifted_matrices()
-        block = self.block_length
-        n_blocks = u.shape[0] // block
-        inputs = u.reshape(n_blocks, block * 4)
-        driven = inputs @ reachability_t
-        starts = np.empty((n_blocks, self.n_states))
-        x = self._x
-        for i in range(n_blocks):
-            starts[i] = x
-            x = transition @ x + driven[i]
-        self._x = x
-        return (starts @ observability_t + inputs @ toeplitz_t).reshape(n_blocks * block, 4)
-
-
-#: Samples of look-ahead of the moment recursion. Measured at 300 km/h, 1 kHz, 0.25 m spacing,
-#: 20 km of ORE low level: lag 0 leaves the force RMS up to 2 % high, lag 1 0.1 %, lag 2 equals
-#: the global cubic spline to 0.01 % (and a C1 Hermite interpolant is 1.6 % high).
-SPLINE_LAG_SAMPLES = 2
-#: Samples at the start of a segment that the rear axle must have passed before outputs begin:
-#: the moment recursion starts from a natural end (zero curvature), an error that decays by a
-#: factor 0.27 per sample.
-SPLINE_START_SAMPLES = 4
-
-
-class ProfileWindow:
-    """
-    A bounded window of the recent profile samples with a streaming cubic-spline interpolant.
-
-    Stores (stamp [ns], chainage [m], z [m]) of accepted samples in arrival order (chainage and
-    stamp strictly increasing). Between samples the profile is a C2 cubic spline in moment form.
-    A global spline needs the whole future; here each moment M_i is frozen once
-    ``SPLINE_LAG_SAMPLES + 1`` later samples exist, from the spline equations on that short
-    look-ahead with a parabolic run-out, continuing from the frozen M_{i-1}. The spline
-    equations' influence decays by 2 - sqrt(3) = 0.27 per sample, so the frozen moments equal the
-    global spline's to a fraction of a percent of the curvature. Each moment is computed by the
-    same scalar recursion whatever the batching, so results do not depend on how samples arrive.
-
-    Storage is a pre-allocated buffer compacted when full, so the live path appends in O(1).
-    """
-
-    def __init__(self, capacity=1024):
-        """Start empty with room for ``capacity`` samples (grows if needed)."""
-        self._capacity = int(capacity)
-        self.clear()
-
-    def clear(self):
-        """Drop every sample."""
-        self._t = np.empty(self._capacity, dtype=np.int64)
-        self._x = np.empty(self._capacity)
-        self._z = np.empty(self._capacity)
-        self._m = np.empty(self._capacity)
-        self._start = 0
-        self._end = 0
-        self._frozen_end = 0
-
-    def __len__(self):
-        """Return the number of samples held."""
-        return self._end - self._start
-
-    @property
-    def stamps_ns(self):
-        """Return the stamps of the samples held [ns] (a view)."""
-        return self._t[self._start:self._end]
-
-    @property
-    def chainage_m(self):
-        """Return the chainages of the samples held [m] (a view)."""
-        return self._x[self._start:self._end]
-
-    @property
-    def z_m(self):
-        """Return the irregularity of the samples held [m] (a view)."""
-        return self._z[self._start:self._end]
-
-    @property
-    def moments(self):
-        """Return the frozen spline moments d2z/dx2 [1/m] of the leading samples (a view)."""
-        return self._m[self._start:self._frozen_end]
-
-    @property
-    def usable_count(self):
-        """Return n such that the intervals between samples 0..n-1 can be evaluated."""
-        return self._frozen_end - self._start
-
-    def _interpolate_few(self, positions_m):
-        """Evaluate the same spline as :meth:`interpolate` with plain floats (live path)."""
-        return self.interpolate_positions(positions_m.ravel().tolist()).reshape(
-            positions_m.shape)
-
-    def interpolate_positions(self, positions, chainage=None):
-        """
-        Evaluate the spline at a list of chainages with plain floats [m], shape (n,).
-
-        ``chainage`` may pass ``chainage_m.tolist()`` when the caller has it already.
-        """
-        x = self.chainage_m.tolist() if chainage is None else chainage
-        z = self.z_m.tolist()
-        moments = self.moments.tolist()
-        top = len(moments) - 2
-        values = []
-        for position in positions:
-            index = min(max(bisect.bisect_right(x, position) - 1, 0), top)
-            x0 = x[index]
-            h = x[index + 1] - x0
-            weight_right = (position - x0) / h
-            weight_left = 1.0 - weight_right
-            values.append(weight_left * z[index] + weight_right * z[index + 1]
-                          + ((weight_left ** 3 - weight_left) * moments[index]
-                             + (weight_right ** 3 - weight_right) * moments[index + 1])
-                          * h * h / 6.0)
-        return np.array(values)
-
-    def last_sample(self):
-        """Return (stamp [ns], chainage [m]) of the newest sample, or None when empty."""
-        if self._end == self._start:
-            return None
-        return int(self._t[self._end - 1]), float(self._x[self._end - 1])
-
-    def _make_room(self, count):
-        if self._end + count <= self._t.size:
-            return
-        held = self._end - self._start
-        capacity = max(self._t.size, 2 * (held + count))
-        for name in ('_t', '_x', '_z', '_m'):
-            old = getattr(self, name)
-            new = np.empty(capacity, dtype=old.dtype)
-            new[:held] = old[self._start:self._end]
-            setattr(self, name, new)
-        self._frozen_end -= self._start
-        self._start, self._end = 0, held
-
-    def append(self, stamp_ns, chainage_m, z_m):
-        """Append one accepted sample and freeze what can be frozen."""
-        self._make_room(1)
-        end = self._end
-        self._t[end] = stamp_ns
-        self._x[end] = chainage_m
-        self._z[end] = z_m
-        self._end = end + 1
-        self._freeze_moments()
-
-    def extend(self, stamps_ns, chainage_m, z_m):
-        """Append accepted samples (already validated, increasing) and freeze what can be."""
-        count = len(stamps_ns)
-        self._make_room(count)
-        end = self._end
-        self._t[end:end + count] = stamps_ns
-        self._x[end:end + count] = chainage_m
-        self._z[end:end + count] = z_m
-        self._end = end + count
-        self._freeze_moments()
-
-    def _freeze_moments(self):
-        lag = SPLINE_LAG_SAMPLES
-        first, last = self._frozen_end, self._end - lag - 2
-        if first == self._start and self._end > self._start:
-            self._m[first] = 0.0  # natural start of a segment
-            first += 1
-            self._frozen_end = first
-        if last < first:
-            return
-        # Plain floats: per moment this is a handful of operations, where numpy calls would
-        # cost microseconds each on the live path.
-        x = self._x[first - 1:last + lag + 2].tolist()
-        z = self._z[first - 1:last + lag + 2].tolist()
-        h = [b - a for a, b in zip(x[:-1], x[1:])]
-        slope = [(zb - za) / step for za, zb, step in zip(z[:-1], z[1:], h)]
-        rhs = [6.0 * (b - a) for a, b in zip(slope[:-1], slope[1:])]
-        moments = self._m
-        previous = float(moments[first - 1])
-        for i in range(last - first + 1):
-            # Local sample k = i + 1 + step uses h[k-1], h[k] and rhs[k-1].
-            k = i + 1 + lag
-            denominator = 2.0 * h[k - 1] + 3.0 * h[k]
-            gain = -h[k - 1] / denominator
-            offset = rhs[k - 1] / denominator
-            for k in range(i + lag, i, -1):
-                denominator = 2.0 * (h[k - 1] + h[k]) + h[k] * gain
-                gain, offset = -h[k - 1] / denominator, (rhs[k - 1] - h[k] * offset) / denominator
-            previous = gain * previous + offset
-            moments[first + i] = previous
-        self._frozen_end = last + 1
-
-    def drop_before(self, index):
-        """Forget the samples before ``index`` (bounded memory)."""
-        if index > 0:
-            self._start = min(self._start + int(index), self._frozen_end)
-
-    def front_chainage(self, times_ns, origin_ns):
-        """Chainage of the leading axle at times within the stamps [m]; times as offsets."""
-        stamps = (self.stamps_ns - origin_ns).astype(float)
-        return np.interp(times_ns.astype(float), stamps, self.chainage_m)
-
-    def interpolate(self, positions_m):
-        """
-        Evaluate the profile z at chainages between samples whose moments are frozen [m].
-
-        Parameters
-        ----------
-        positions_m : numpy.ndarray
-            Query chainages [m], any shape, within [x_0, x_{usable_count - 1}].
-
-        """
-        if positions_m.size <= 8:
-            return self._interpolate_few(positions_m)
-        x, z, moments = self.chainage_m, self.z_m, self.moments
-        index = np.clip(np.searchsorted(x, positions_m, side='right') - 1, 0,
-                        moments.size - 2)
-        x0, x1 = x[index], x[index + 1]
-        h = x1 - x0
-        weight_right = (positions_m - x0) / h
-        weight_left = 1.0 - weight_right
-        return (weight_left * z[index] + weight_right * z[index + 1]
-                + ((weight_left ** 3 - weight_left) * moments[index]
-                   + (weight_right ** 3 - weight_right) * moments[index + 1]) * h * h / 6.0)
 
 
 _NO_STAMPS = np.empty(0, dtype=np.int64)
@@ -759,7 +325,7 @@ class StreamingEngine:
         Checks are vectorised over chunks assuming each sample follows the previous one; the
         first failing sample is then judged against the last accepted sample.
         """
-        if stamps.size - start <= 8:
+        if stamps.size - start <= SCALAR_SCAN_MAX_SAMPLES:
             # Live path (one sample per message): plain scalar checks are far cheaper.
             last = self.window.last_sample()
             has_prev = last is not None
@@ -770,7 +336,7 @@ class StreamingEngine:
                 return start + 1, None
             return start, (verdict[0], start, verdict[1])
         limits = self.limits
-        chunk_end = min(stamps.size, start + 4096)
+        chunk_end = min(stamps.size, start + SCAN_CHUNK_SAMPLES)
         s = stamps[start:chunk_end]
         x = chainage[start:chunk_end]
         z = z_up[start:chunk_end]
@@ -897,7 +463,8 @@ class StreamingEngine:
         last_step = available_ns // self.period_ns
         if last_step < self.next_step:
             return None
-        if self.started and last_step - self.next_step < 16:
+        # A few steps (the live path) go through the cached short-block forms.
+        if self.started and last_step - self.next_step + 1 <= SHORT_BLOCK_MAX_STEPS:
             return self._compute_few_steps(int(last_step))
         steps = np.arange(self.next_step, last_step + 1, dtype=np.int64)
         offsets_ns = steps * self.period_ns

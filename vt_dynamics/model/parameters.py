@@ -9,9 +9,8 @@ properties so the conversion lives in one place.
 
 from dataclasses import asdict, dataclass, field, fields, replace
 import math
-import os
-import tempfile
 
+from vt_dynamics.files import atomic_write
 import yaml
 
 #: Standard gravity [m/s^2], for the static wheel load.
@@ -303,15 +302,7 @@ class VehicleTrackParameters:
             value = getattr(self, spec.name)
             lines.append(f'  # {meta["symbol"]} [{meta["unit"]}]: {meta["description"]}')
             lines.append(f'  {spec.name}: {value!r}')
-        directory = os.path.dirname(os.path.abspath(path))
-        handle, temp_path = tempfile.mkstemp(prefix='.params-', suffix='.yaml', dir=directory)
-        try:
-            with os.fdopen(handle, 'w', encoding='utf-8') as stream:
-                stream.write('\n'.join(lines) + '\n')
-            os.replace(temp_path, path)
-        except BaseException:
-            os.unlink(temp_path)
-            raise
+        atomic_write(path, '\n'.join(lines) + '\n')
 
 
 def field_names():

@@ -11,6 +11,7 @@ import math
 import numpy as np
 
 from vt_dynamics.contract import NANOSECONDS_PER_SECOND
+
 from .irregularity import cosine_dip, read_profile_csv, SpeedSchedule, synthesise_ore_profile
 
 

@@ -109,11 +109,11 @@ _OPTIONS = {
     'input_history': ('keep_last', f"QoS history of {INPUT_TOPIC}: 'keep_last' (a "
                       'reader a full depth behind loses samples, counted as input_lost) or '
                       "'keep_all' (lossless: a faster writer is held back)", True, None),
-    'output_reliability': ('reliable', f"QoS reliability of {contract.FORCE_TOPIC_FAMILY}: "
+    'output_reliability': ('reliable', f'QoS reliability of {contract.FORCE_TOPIC_FAMILY}: '
                            "'reliable' or 'best_effort'", True, None),
     'output_depth': (1000, f'QoS keep-last depth of {contract.FORCE_TOPIC_FAMILY} [messages]',
                      True, (1, 1000000)),
-    'output_history': ('keep_last', f"QoS history of {contract.FORCE_TOPIC_FAMILY}: "
+    'output_history': ('keep_last', f'QoS history of {contract.FORCE_TOPIC_FAMILY}: '
                        "'keep_last' or "
                        "'keep_all' (lossless: publishing waits for the slowest keep_all "
                        'reader, which holds back the input in turn)', True, None),
@@ -217,7 +217,8 @@ class DynamicsNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_timer(diagnostics_period_s, self._publish_diagnostics)
         self.get_logger().info(
-            f'{contract.READY_LOG}{INPUT_TOPIC} -> {OUTPUT_TOPICS[0]}..4 at {self.engine.rate_hz:g} Hz '
+            f'{contract.READY_LOG}{INPUT_TOPIC} -> {OUTPUT_TOPICS[0]}..4 at '
+            f'{self.engine.rate_hz:g} Hz '
             f'(decimation {self.decimation}), static wheel load {params.static_wheel_load_n:.1f}'
             f' N, damping ratios {params.primary_damping_ratio:.4g} / '
             f'{params.secondary_damping_ratio:.4g}')
@@ -361,7 +362,8 @@ class DynamicsNode(Node):
         if pending and now_s - self._last_warning_s[kind] >= WARNING_INTERVAL_S:
             label = 're-synchronisation' if kind in RESYNC_KINDS else 'rejected sample'
             self.get_logger().warning(
-                f'{pending} {label}(s) {contract.rejection_log(kind)} since the last warning; latest: '
+                f'{pending} {label}(s) {contract.rejection_log(kind)} since the last warning; '
+                f'latest: '
                 f'{self._last_message[kind]}')
             self._warned_count[kind] = 0
             self._last_warning_s[kind] = now_s
@@ -429,7 +431,8 @@ class DynamicsNode(Node):
             message='; '.join(reasons) if reasons else 'running')
         lag_s = math.nan
         if engine.last_input_stamp_ns is not None and engine.last_output_stamp_ns is not None:
-            lag_s = (engine.last_input_stamp_ns - engine.last_output_stamp_ns) / contract.NANOSECONDS_PER_SECOND
+            lag_s = ((engine.last_input_stamp_ns - engine.last_output_stamp_ns)
+                     / contract.NANOSECONDS_PER_SECOND)
         values = {
             'input_rate_hz': (engine.accepted_count - accepted_before) / elapsed_s,
             'implied_speed_mps': engine.implied_speed_mps,

@@ -1,72 +1,19 @@
 """
 The force monitor: running RMS, Welch spectra, predictions and limits of the wheel forces.
 
-Subscribes ``wheel_force/axle_1`` .. ``wheel_force/axle_4`` (``geometry_msgs/WrenchStamped``,
-``wrench.force.z`` = Delta Q per wheel [N], stamps t0 + k dt) and ``/diagnostics`` (to read
-``implied_speed_mps`` from the dynamics node's ``'<name>: input stream'`` status).
+Topics, parameters, diagnostics keys and limits: README, "The live nodes: API",
+``force_monitor``. This module is the ROS adapter only: the per-axle statistics are
+:class:`vt_dynamics.analysis.axle_tracker.AxleTracker` (stamp checks, sliding and run RMS,
+Welch, peaks), the predictions :class:`vt_dynamics.model.prediction.PredictionCache` (sigma_Q
+and the best primary damping on a worker thread), the limits :mod:`vt_dynamics.analysis.limits`.
 
-The subscription callbacks only append (stamp, force) to a per-axle list; a timer every
-``PROCESS_PERIOD_S`` hands the accumulated chunk to numpy (:class:`AxleTracker`), so the node
-keeps up with 4 x 1 kHz under ``rclpy.experimental.EventsExecutor`` (used by :func:`main`).
-Everything is computed on the stamps, never on receive times.
-
-Publishes
----------
-``wheel_force/axle_N/rms`` (``geometry_msgs/WrenchStamped``) at ``publish_hz``:
-    ``wrench.force.z`` = RMS of Delta Q over the last ``window_s`` seconds of stamps [N]
-    (over fewer samples until a window has arrived since the last reset); every other field
-    0 (the whole-run RMS is in the diagnostics, key ``rms_run_n``); ``header.stamp`` = the
-    latest force stamp; ``header.frame_id`` = ``axle_N``.
-``wheel_force/axle_N/psd`` (``std_msgs/Float64MultiArray``) every ``spectrum_period_s``:
-    the one-sided Welch PSD [N^2/Hz] (Hann, 50 % overlap, mean removed, density scaling, so
-    the integral over frequency is the variance) of the last ``spectrum_window_s`` seconds,
-    segments of ``spectrum_segment_s``; only once that much contiguous signal has arrived.
-    Layout (:func:`vt_dynamics.analysis.spectra.pack_spectrum`): ``data`` is a 2 x n
-    row-major array, row 0 the bin frequencies [Hz] (0 .. fs/2, spacing 1/segment), row 1
-    the PSD; ``layout.dim[0]`` = (label ``'frequency_hz|psd_n2_per_hz'``, size 2, stride 2 n),
-    ``layout.dim[1]`` = (label ``'frequency_bin'``, size n, stride n), ``data_offset`` 0.
-    :func:`~vt_dynamics.analysis.spectra.unpack_spectrum` rebuilds both axes from the message.
-``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``) every ``diagnostics_period_s``:
-    one status ``'<node>: axle N'`` per axle (level from the limit checks, WARN before any
-    data) with keys rms_window_n, rms_run_n, predicted_sigma_n, ratio (= rms_run_n /
-    predicted_sigma_n), ratio_window, max_abs_n, max_total_force_n (both over the run),
-    window_max_abs_n, window_max_total_force_n (over the last window_s: the values the
-    limits are checked on), samples, gaps, lost_samples, restarts, spectra,
-    best_primary_damping_ratio (zeta_b minimising sigma_Q4 at the current speed band),
-    speed_mps, matched_publishers (writers matched by this axle's subscription); and one
-    status ``'<node>: stream'`` with rate_hz (messages per second per
-    topic, wall clock), period_s, gaps and period_changes and restarts (largest count over
-    the axles: one event of the dynamics node shows on all four topics), lost_samples (sum
-    over the four topics), repeats, stale, restarts, speed_mps, speed_source, matched_topics
-    (force topics with a matched writer: "no publisher yet" versus "a silent one"). WARN for
-    'stale input' (nothing for more than ``stale_timeout_s``), new gaps, lost samples or
-    restarts in the last period.
-
-Stream events (:class:`vt_dynamics.analysis.running.StampedStream`): a gap or a change of the
-sample period resets the sliding RMS and the Welch estimator (never folded into a spectrum);
-stamps going backwards, or a forward jump longer than ``max_gap_s``, mean the dynamics node
-restarted on a new grid: every window and the run statistics are reset and a restart counted.
-
-Prediction: sigma_Qj (eq. 43, :func:`vt_dynamics.model.frequency.sigma_q`) for the vehicle
-parameters of this node (the same ROS parameters as the dynamics node), the ORE ``track``
-level and wavelength band, at ``speed_mps`` or, when that is <= 0, the dynamics node's
-implied speed. sigma_Q is recomputed when the speed moves by more than 0.1 %; the best primary
-damping ratio (:func:`~vt_dynamics.model.frequency.best_primary_damping`, axle 4, ~1.5 s of
-CPU) is cached per speed band of ``speed_band_mps``. Both run in a background thread (the
-force subscriptions have a deep queue, ``input_depth``, to ride out its share of the GIL).
-
-Limits (:mod:`vt_dynamics.analysis.limits`): total vertical wheel force Q0 + max dQ against
-``total_force_limit_n`` (default 322 kN, GM/TT0088, cited in Mazilu et al., sec. 1, ref. [11]);
-optional max |dQ| (``dynamic_force_limit_n``) and sliding RMS (``rms_limit_n``) limits, 0 =
-off (no default: the UIC 518 / EN 14363 values depend on edition, speed and static load);
-WARN from ``warn_fraction`` of a limit, ERROR above it. Q0 = g (m_c/8 + m_b/4 + m_w/2).
+Input is taken in bulk as raw CDR (``nodes/streams.py``) and handed to numpy every
+``PROCESS_PERIOD_S``; everything is computed on the stamps, never on receive times, so a replay
+at any rate gives the same statistics.
 """
 
-from collections import deque
-from concurrent.futures import ThreadPoolExecutor
 import math
 import sys
-import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -78,14 +25,13 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import JointTrajectory
 
 from vt_dynamics import contract
-from vt_dynamics.contract import NANOSECONDS_PER_SECOND
+from vt_dynamics.analysis.axle_tracker import AxleTracker, require_positive  # noqa: F401
 from vt_dynamics.analysis.limits import (check_wheel_forces, GMTT0088_SOURCE,
                                          GMTT0088_WHEEL_FORCE_LIMIT_N, Limit, OK, WARN, worst)
-from vt_dynamics.analysis.running import (BACKWARDS, GAP, PERIOD_CHANGE, REPEAT, RunRms,
-                                          SlidingRms, StampedStream)
-from vt_dynamics.analysis.spectra import pack_spectrum, WelchEstimator
+from vt_dynamics.analysis.spectra import pack_spectrum
+from vt_dynamics.contract import NANOSECONDS_PER_SECOND
 from vt_dynamics.io.cdr import CdrError, decode_force_batch, decode_wrench_force_z
-from vt_dynamics.model.frequency import best_primary_damping, sigma_q
+from vt_dynamics.model.prediction import PredictionCache
 from vt_dynamics.nodes.ros_parameters import declare_vehicle_parameters
 from vt_dynamics.nodes.ros_parameters import touches_vehicle_parameters
 from vt_dynamics.nodes.ros_parameters import vehicle_parameters_from_node
@@ -102,8 +48,6 @@ DIAGNOSTICS_TOPIC = contract.DIAGNOSTICS_TOPIC
 INPUT_STREAM_SUFFIX = contract.NODE_STATUS_SUFFIX
 #: Period of the timer that hands the accumulated messages to numpy [s].
 PROCESS_PERIOD_S = 0.05
-#: Relative speed change that triggers a new sigma_Q prediction [-].
-SIGMA_SPEED_TOLERANCE = 1e-3
 #: Force messages taken per topic and wake-up at most.
 TAKE_BATCH = 1024
 
@@ -141,194 +85,6 @@ PARAMETERS = {
 }
 
 
-def _require_positive(name, value, unit):
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
-        raise ValueError(f'{name} = {value!r} must be a positive finite number [{unit}]')
-    return float(value)
-
-
-class AxleTracker:
-    """
-    Streaming statistics of one axle's force: stamp checks, sliding/run RMS, Welch, peaks.
-
-    Pure numpy (no ROS): fed chunks of stamps [ns] and forces [N] in arrival order.
-
-    Parameters
-    ----------
-    window_s : float
-        Sliding RMS window [s].
-    spectrum_window_s, spectrum_segment_s : float
-        Welch analysis length and segment [s].
-    max_gap_s : float
-        A forward stamp jump above this starts a new run (restart) [s].
-
-    """
-
-    def __init__(self, window_s, spectrum_window_s, spectrum_segment_s, max_gap_s):
-        self.window_s = _require_positive('window_s', window_s, 's')
-        self.spectrum_window_s = _require_positive('spectrum_window_s', spectrum_window_s, 's')
-        self.spectrum_segment_s = _require_positive(
-            'spectrum_segment_s', spectrum_segment_s, 's')
-        if self.spectrum_segment_s > self.spectrum_window_s:
-            raise ValueError(f'spectrum_segment_s = {spectrum_segment_s!r} must be <= '
-                             f'spectrum_window_s = {spectrum_window_s!r} [s]')
-        self.max_gap_s = _require_positive('max_gap_s', max_gap_s, 's')
-        self.run = RunRms()
-        self.received = 0
-        self.gaps = 0
-        self.lost_samples = 0
-        self.period_changes = 0
-        self.restarts = 0
-        self.repeats = 0
-        self.spectrum_resets = 0
-        self.spectrum_error = ''
-        self._begin_run()
-
-    def _begin_run(self):
-        self.stream = StampedStream()
-        self.epoch_ns = None
-        self.sliding = None
-        self.welch = None
-        self._windows_period_s = None
-        self._held = []
-        self.run.reset()
-        self.max_dq_n = -math.inf
-        self.latest_stamp_ns = None
-        self._peaks = deque()
-
-    @property
-    def period_s(self):
-        """Sample period in force [s], None until two stamps arrived."""
-        return self.stream.period_s
-
-    def _is_restart(self, event):
-        if event.kind == BACKWARDS:
-            return True
-        if event.kind == GAP:
-            return (event.lost_samples + 1) * event.period_s > self.max_gap_s
-        return event.kind == PERIOD_CHANGE and event.period_s > self.max_gap_s
-
-    def update(self, stamps_ns, forces_n):
-        """
-        Add a chunk.
-
-        Parameters
-        ----------
-        stamps_ns : numpy.ndarray
-            Header stamps [ns], int64, shape (n,), in arrival order.
-        forces_n : numpy.ndarray
-            Delta Q [N], shape (n,), finite.
-
-        """
-        stamps_ns = np.asarray(stamps_ns, dtype=np.int64)
-        forces_n = np.asarray(forces_n, dtype=float)
-        self.received += stamps_ns.size
-        start = 0
-        while start < stamps_ns.size:
-            if self.epoch_ns is None:
-                self.epoch_ns = int(stamps_ns[start])
-            # Until the period is known the stream learns it from two stamps: feed those alone
-            # so every later piece is cut with a known period.
-            take = stamps_ns.size - start if self.stream.period_s is not None else min(
-                2, stamps_ns.size - start)
-            stamps = stamps_ns[start:start + take]
-            relative_s = (stamps - self.epoch_ns) * 1e-9
-            events, accepted = self.stream.update(relative_s)
-            stop, restart = take, False
-            for event in events:
-                if self._is_restart(event):
-                    stop, restart = event.index, True
-                    break
-            cuts = []
-            for event in events:
-                if event.index >= stop:
-                    break
-                if event.kind == REPEAT:
-                    self.repeats += 1
-                elif event.kind == GAP:
-                    self.gaps += 1
-                    self.lost_samples += event.lost_samples
-                    cuts.append(event.index)
-                elif event.kind == PERIOD_CHANGE:
-                    self.period_changes += 1
-                    if event.lost_samples < 0:
-                        # The previous "gap" was the first step at the new rate.
-                        self.gaps -= 1
-                        self.lost_samples += event.lost_samples
-                    cuts.append(event.index)
-            bounds = [0] + cuts + [stop]
-            for piece_start, piece_stop in zip(bounds[:-1], bounds[1:]):
-                if piece_start in cuts:
-                    self._reset_windows()
-                mask = accepted[piece_start:piece_stop]
-                chunk = slice(start + piece_start, start + piece_stop)
-                self._consume(stamps_ns[chunk][mask], forces_n[chunk][mask])
-            start += stop
-            if restart:
-                self.restarts += 1
-                self._begin_run()
-
-    def _reset_windows(self):
-        if self.welch is not None and self.welch.contiguous_samples:
-            self.spectrum_resets += 1
-        self.sliding = None
-        self.welch = None
-        self._windows_period_s = None
-
-    def _configure_windows(self, period_s):
-        self._windows_period_s = period_s
-        self.sliding = SlidingRms(max(1, int(round(self.window_s / period_s))))
-        try:
-            self.welch = WelchEstimator(1.0 / period_s, self.spectrum_window_s,
-                                        self.spectrum_segment_s)
-            self.spectrum_error = ''
-        except ValueError as exc:
-            self.welch = None
-            self.spectrum_error = str(exc)
-
-    def _consume(self, stamps_ns, forces_n):
-        if stamps_ns.size == 0:
-            return
-        period = self.stream.period_s
-        if period is None:
-            self._held.append((stamps_ns, forces_n))
-            return
-        if self._held:
-            stamps_ns = np.concatenate([s for s, _ in self._held] + [stamps_ns])
-            forces_n = np.concatenate([f for _, f in self._held] + [forces_n])
-            self._held = []
-        if self._windows_period_s != period:
-            self._configure_windows(period)
-        self.sliding.update(forces_n)
-        if self.welch is not None:
-            self.welch.update(forces_n)
-        self.run.update(forces_n)
-        chunk_max = float(np.max(forces_n))
-        chunk_abs = float(np.max(np.abs(forces_n)))
-        self.max_dq_n = max(self.max_dq_n, chunk_max)
-        self.latest_stamp_ns = int(stamps_ns[-1])
-        self._peaks.append((self.latest_stamp_ns, chunk_max, chunk_abs))
-        horizon_ns = self.latest_stamp_ns - int(self.window_s * NANOSECONDS_PER_SECOND)
-        while self._peaks and self._peaks[0][0] <= horizon_ns:
-            self._peaks.popleft()
-
-    @property
-    def rms_window_n(self):
-        """Sliding RMS [N]; NaN before data."""
-        return math.nan if self.sliding is None else self.sliding.value
-
-    @property
-    def window_peaks_n(self):
-        """(max dQ, max |dQ|) over the chunks of the last window_s [N]; NaN before data."""
-        if not self._peaks:
-            return math.nan, math.nan
-        return (max(peak[1] for peak in self._peaks), max(peak[2] for peak in self._peaks))
-
-    def spectrum(self):
-        """(frequency_hz, psd [N^2/Hz]) of the last spectrum window, or None."""
-        return None if self.welch is None else self.welch.estimate()
-
-
 class ForceMonitor(Node):
     """
     Monitor the four wheel-force streams: RMS, spectra, prediction, limits, diagnostics.
@@ -356,7 +112,7 @@ class ForceMonitor(Node):
         value = self._value
         for name in ('publish_hz', 'spectrum_period_s', 'speed_band_mps',
                      'diagnostics_period_s'):
-            _require_positive(name, value(name), 'Hz' if name.endswith('hz') else (
+            require_positive(name, value(name), 'Hz' if name.endswith('hz') else (
                 'm/s' if name.endswith('mps') else 's'))
         self._check_dynamic(value('track'), value('wavelength_min_m'),
                             value('wavelength_max_m'), value('total_force_limit_n'),
@@ -375,17 +131,7 @@ class ForceMonitor(Node):
         self._diagnostic_speed_mps = math.nan
         self._diagnostic_speed_name = ''
 
-        # Prediction state, written by the worker thread's done-callbacks (plain attribute
-        # stores are atomic under the GIL), read by the timers.
-        self._prediction_lock = threading.Lock()
-        self._generation = 0
-        self._sigma_n = None
-        self._sigma_speed_mps = math.nan
-        self._sigma_pending = False
-        self._best_by_band = {}
-        self._best_pending = set()
-        self.prediction_error = ''
-        self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix='prediction')
+        self._prediction = PredictionCache(self._params, value('speed_band_mps'))
 
         # Raw CDR taken in bulk with sequence numbers (nodes/streams.py): exact loss counts.
         self._forces = StreamReader(self)
@@ -430,14 +176,14 @@ class ForceMonitor(Node):
             raise ValueError(
                 f'wavelength_min_m = {wavelength_min_m!r}, wavelength_max_m = '
                 f'{wavelength_max_m!r} must satisfy 0 < min < max [m]')
-        _require_positive('total_force_limit_n', total_force_limit_n, 'N')
+        require_positive('total_force_limit_n', total_force_limit_n, 'N')
         for name, limit in (('dynamic_force_limit_n', dynamic_force_limit_n),
                             ('rms_limit_n', rms_limit_n)):
             if not (math.isfinite(limit) and limit >= 0.0):
                 raise ValueError(f'{name} = {limit!r} must be >= 0 [N] (0 = off)')
         if not 0.0 < warn_fraction <= 1.0:
             raise ValueError(f'warn_fraction = {warn_fraction!r} must be in (0, 1]')
-        _require_positive('stale_timeout_s', stale_timeout_s, 's')
+        require_positive('stale_timeout_s', stale_timeout_s, 's')
 
     def _on_set_parameters(self, parameters):
         values = {name: self._value(name) for name in (
@@ -454,12 +200,8 @@ class ForceMonitor(Node):
         prediction_names = {'track', 'wavelength_min_m', 'wavelength_max_m', 'speed_mps'}
         if touches_vehicle_parameters(parameters) or any(
                 parameter.name in prediction_names for parameter in parameters):
-            with self._prediction_lock:
-                self._params = params
-                self._generation += 1
-                self._sigma_n = None
-                self._sigma_speed_mps = math.nan
-                self._best_by_band = {}
+            self._params = params
+            self._prediction.reset(params)
         return SetParametersResult(successful=True)
 
     # ---- input ----
@@ -537,69 +279,18 @@ class ForceMonitor(Node):
             return self._diagnostic_speed_mps, f'{self._diagnostic_speed_name} diagnostics'
         return math.nan, 'none yet'
 
-    def _band_key(self, speed_mps):
-        return int(round(speed_mps / self._value('speed_band_mps')))
-
-    def _update_prediction(self, speed_mps):
-        if not (math.isfinite(speed_mps) and speed_mps > 0.0):
-            return
-        band = (self._value('wavelength_min_m'), self._value('wavelength_max_m'))
-        track = self._value('track')
-        with self._prediction_lock:
-            params, generation = self._params, self._generation
-            stale = (self._sigma_n is None or abs(speed_mps - self._sigma_speed_mps)
-                     > SIGMA_SPEED_TOLERANCE * speed_mps)
-            submit_sigma = stale and not self._sigma_pending
-            if submit_sigma:
-                self._sigma_pending = True
-            key = self._band_key(speed_mps)
-            submit_best = key not in self._best_by_band and key not in self._best_pending
-            if submit_best:
-                self._best_pending.add(key)
-        if submit_sigma:
-            future = self._worker.submit(sigma_q, params, speed_mps, track, band)
-            future.add_done_callback(
-                lambda done: self._sigma_done(done, generation, speed_mps))
-        if submit_best:
-            band_speed = max(key, 1) * self._value('speed_band_mps')
-            future = self._worker.submit(best_primary_damping, params, band_speed, 4, track,
-                                         band)
-            future.add_done_callback(lambda done: self._best_done(done, generation, key))
-
-    def _sigma_done(self, future, generation, speed_mps):
-        with self._prediction_lock:
-            self._sigma_pending = False
-            if generation != self._generation or future.cancelled():
-                return
-            error = future.exception()
-            if error is not None:
-                self.prediction_error = f'sigma_q failed: {error}'
-                return
-            self._sigma_n = np.asarray(future.result(), dtype=float)
-            self._sigma_speed_mps = speed_mps
-
-    def _best_done(self, future, generation, key):
-        with self._prediction_lock:
-            self._best_pending.discard(key)
-            if generation != self._generation or future.cancelled():
-                return
-            error = future.exception()
-            if error is not None:
-                self.prediction_error = f'best_primary_damping failed: {error}'
-                return
-            self._best_by_band[key] = future.result()
+    @property
+    def prediction_error(self):
+        """Return the latest failure of a prediction job, in words ('' if none)."""
+        return self._prediction.error
 
     def predicted_sigma_n(self):
         """sigma_Q1..4 [N], shape (4,), at the latest predicted speed; NaNs until known."""
-        sigma = self._sigma_n
-        return np.full(4, math.nan) if sigma is None else sigma
+        return self._prediction.predicted_sigma_n()
 
     def best_primary_damping_ratio(self, speed_mps):
         """Return the cached zeta_b minimising sigma_Q4 in the speed band, NaN if not ready."""
-        if not math.isfinite(speed_mps):
-            return math.nan
-        best = self._best_by_band.get(self._band_key(speed_mps))
-        return math.nan if best is None else best.primary_damping_ratio
+        return self._prediction.best_primary_damping_ratio(speed_mps)
 
     # ---- outputs ----
     def _publish_rms(self):
@@ -765,7 +456,8 @@ class ForceMonitor(Node):
     def _publish_diagnostics(self):
         self._drain()
         speed_mps, speed_source = self.current_speed()
-        self._update_prediction(speed_mps)
+        self._prediction.update(speed_mps, self._value('track'), (
+            self._value('wavelength_min_m'), self._value('wavelength_max_m')))
         sigma = self.predicted_sigma_n()
         best_ratio = self.best_primary_damping_ratio(speed_mps)
         array = DiagnosticArray()
@@ -777,7 +469,7 @@ class ForceMonitor(Node):
 
     def destroy_node(self):
         """Stop the prediction worker (without waiting for a running job), then the node."""
-        self._worker.shutdown(wait=False, cancel_futures=True)
+        self._prediction.close()
         self._forces.destroy()
         return super().destroy_node()
 

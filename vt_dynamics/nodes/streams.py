@@ -28,8 +28,8 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.type_support import check_for_type_support
 
-from vt_dynamics.contract import NANOSECONDS_PER_SECOND
 from vt_dynamics.analysis.sequence import SequenceLossCounter
+from vt_dynamics.contract import NANOSECONDS_PER_SECOND
 
 #: Accepted spellings of the QoS reliability and history options.
 RELIABILITY_POLICIES = {

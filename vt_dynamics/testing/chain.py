@@ -55,7 +55,8 @@ def _recorded_counts(bag):
 
 def parse_record_lost(log_text):
     """Return ``{topic: lost}`` from record's summary line (topics without loss: 0)."""
-    line = [line for line in log_text.splitlines() if line.startswith(contract.RECORD_SUMMARY_LOG)][-1]
+    line = [line for line in log_text.splitlines()
+            if line.startswith(contract.RECORD_SUMMARY_LOG)][-1]
     counts = {}
     for topic, count, lost in re.findall(r'(/[\w/]+): (\d+)(?: \(lost (\d+)\))?', line):
         counts[topic] = int(lost or 0)

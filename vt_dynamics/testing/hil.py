@@ -448,5 +448,3 @@ class HilRun:
             rtf=float('nan') if rtf is None else rtf, max_force_error_n=max_error,
             force_scale_n=float(np.abs(reference.forces_n).max()) if expected.size else 0.0,
             usage=usage, wall_s=(last_receive - int(first_send)) * 1e-9, pace=pace)
-
-

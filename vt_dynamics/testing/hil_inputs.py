@@ -64,7 +64,8 @@ def ore_profile(duration_s=5.0, speed_mps=DEFAULT_SPEED_MPS, spacing_m=0.25, see
     chainage, z_up = synthesise_ore_profile(max(length_m, 200.0), track=track,
                                             seed=seed).sample_uniform(spacing_m, length_m)
     relative_s = SpeedSchedule(speed_mps).time_at(chainage)
-    stamps = int(origin_ns) + np.round(relative_s * contract.NANOSECONDS_PER_SECOND).astype(np.int64)
+    stamps = int(origin_ns) + np.round(
+        relative_s * contract.NANOSECONDS_PER_SECOND).astype(np.int64)
     return Profile(stamps, chainage, z_up)
 
 
@@ -162,5 +163,3 @@ def reference_run(profile, params=None, rate_hz=1000.0, limits=None, engine=None
                             np.concatenate(source), dict(engine.counts), outputs_after)
     return ReferenceRun(np.empty(0, np.int64), np.empty((0, 4)), np.empty(0, np.int64),
                         dict(engine.counts), outputs_after)
-
-

@@ -86,5 +86,3 @@ class HilProbe(BackgroundNode):
             self.diagnostics.subscription = node.create_subscription(
                 message_class(contract.DIAGNOSTICS_TYPE), contract.DIAGNOSTICS_TOPIC,
                 self.diagnostics._on_message, reliable_qos(100))
-
-

@@ -113,5 +113,3 @@ def grid_loss(stamps_ns, expected_ns, period_ns):
         inside = stamps_ns[(stamps_ns >= first) & (stamps_ns <= last)]
         missing += count_loss(inside, first, period_ns, segment.size).missing
     return missing
-
-

@@ -1,0 +1,264 @@
+"""
+The discrete force model: the Tustin-discretised vehicle-track state space, stepped in blocks.
+
+Inputs are the irregularity under each wheel eta_j(t_k) and its rate; outputs the dynamic
+wheel/rail forces Delta Q_1..4. The state space is :mod:`vt_dynamics.model.state_space`; this
+module steps it fast, with a lifted (block) form whose length is cached for short live blocks.
+"""
+
+import math
+
+import numpy as np
+
+from vt_dynamics.contract import NANOSECONDS_PER_SECOND
+
+from .state_space import continuous_state_space, discretise_bilinear
+
+
+class EngineError(ValueError):
+    """Invalid engine configuration (rate, limits)."""
+
+
+def rate_to_period_ns(rate_hz):
+    """
+    Step period [ns] of an internal rate; the rate must give a whole number of nanoseconds.
+
+    Output stamps are exact integers t0 + k * dt, so a rate like 3 kHz (333333.33 ns) is refused
+    rather than silently drifting.
+    """
+    if isinstance(rate_hz, bool) or not isinstance(rate_hz, (int, float)) or not (
+            math.isfinite(rate_hz) and 1.0 <= rate_hz <= 100_000.0):
+        raise EngineError(f'rate_hz = {rate_hz!r} must be a number in [1, 100000] Hz')
+    period = NANOSECONDS_PER_SECOND / float(rate_hz)
+    if abs(period - round(period)) > 1e-3:
+        raise EngineError(
+            f'rate_hz = {rate_hz!r} gives a step of {period!r} ns; choose a rate whose period '
+            'is a whole number of nanoseconds (e.g. 500, 1000, 2000, 4000 Hz)')
+    return int(round(period))
+
+
+#: Blocks up to this many steps use a cached lifted form of their own length (live path).
+SHORT_BLOCK_MAX_STEPS = 16
+
+
+class DiscreteForceModel:
+    """
+    The Tustin-discretised model with its state, stepped over blocks of inputs.
+
+    Long blocks use a block-lifted recursion (the state carried only at block boundaries, the
+    outputs inside a block from the Markov parameters as one matrix product), short ones the
+    direct state update; both are exact to round-off.
+
+    Inputs are eta_1..4 [m, positive down, the paper's convention], shape (n, 4); outputs the
+    per-wheel dynamic forces Delta Q_1..4 [N], shape (n, 4).
+    """
+
+    def __init__(self, params, dt_s, block_length=64):
+        """Discretise ``params`` at step ``dt_s`` [s]; the state starts at rest."""
+        if int(block_length) < 2:
+            raise EngineError(f'block_length = {block_length!r} must be at least 2')
+        self.block_length = int(block_length)
+        self.dt_s = float(dt_s)
+        self._x = None
+        self._x_prev = None
+        self._u_prev = None
+        self._build(params)
+        self.reset()
+
+    def _build(self, params):
+        self.params = params
+        self._short_blocks = {}
+        self.continuous = continuous_state_space(params)
+        self.discrete = discretise_bilinear(self.continuous, self.dt_s)
+        d = self.discrete
+        # [y; x_next] = [[C, D], [A, B]] [x; u]: one matrix-vector product per direct step.
+        self._stacked = np.block([[d.c, d.d], [d.a, d.b]])
+        self._lifted = None
+
+    @property
+    def n_states(self):
+        """Return the number of states."""
+        return self.discrete.n_states
+
+    def reset(self):
+        """Put the state at rest (all coordinates and velocities zero)."""
+        self._x = np.zeros(self.n_states)
+        self._x_prev = None
+        self._u_prev = None
+        self._last_block = None
+
+    def start_at_equilibrium(self, eta_m, eta_rate_mps=None):
+        """
+        Start from the quasi-static state that follows the input eta [m] (shape (4,)).
+
+        Displacements are the static equilibrium under eta; velocities the static response to
+        the input rate eta' [m/s] (shape (4,), default 0). A train entering the simulation at
+        speed has its wheelsets moving with the rail: starting them at rest would hit the
+        stiff contact with the full velocity mismatch, a start transient of several kN.
+        """
+        eta = np.asarray(eta_m, dtype=float)
+        rate = np.zeros(4) if eta_rate_mps is None else np.asarray(eta_rate_mps, dtype=float)
+        a, b = self.continuous.a, self.continuous.b
+        n = self.n_states // 2
+        # Static equilibrium of x' = A x + B u with x = (q, 0): A[n:, :n] q + B[n:] u = 0.
+        static_map = -np.linalg.solve(a[n:, :n], b[n:])
+        physical = np.concatenate([static_map @ eta, static_map @ rate])
+        m = np.eye(self.n_states) - 0.5 * self.dt_s * a
+        self._x = m @ physical - 0.5 * self.dt_s * (b @ eta)
+        self._x_prev = None
+        self._u_prev = eta.copy()
+        self._last_block = None
+
+    @property
+    def state(self):
+        """Copy of the discrete state x_d[k] (the state before the next step)."""
+        return self._x.copy()
+
+    def physical_state(self):
+        """
+        Continuous state (q, q') at the last step taken, or None before any step.
+
+        The Tustin realisation's state is shifted by the input: x = M^-1 (x_d + dt/2 B u) with
+        M = I - A dt/2. Rebuilding from this keeps the trajectory, hence the forces, continuous.
+        """
+        x_prev = self._previous_state()
+        if x_prev is None:
+            return None
+        a, b = self.continuous.a, self.continuous.b
+        m = np.eye(self.n_states) - 0.5 * self.dt_s * a
+        return np.linalg.solve(m, x_prev + 0.5 * self.dt_s * (b @ self._u_prev))
+
+    def _previous_state(self):
+        """x_d[k-1] of the last step taken; a short lifted block is re-stepped to get it."""
+        if self._last_block is not None:
+            x, u = self._last_block
+            d = self.discrete
+            for k in range(u.shape[0] - 1):
+                x = d.a @ x + d.b @ u[k]
+            self._x_prev, self._last_block = x, None
+        return self._x_prev
+
+    def rebuild(self, params):
+        """
+        Switch to new parameters mid-run without a jump in the forces.
+
+        The last step is re-taken with the new discrete model from the physical state at that
+        step, so the new model continues the same physical trajectory.
+        """
+        physical = self.physical_state()
+        u_prev = self._u_prev
+        self._build(params)
+        if physical is None:
+            self.reset()
+            return
+        a, b = self.continuous.a, self.continuous.b
+        m = np.eye(self.n_states) - 0.5 * self.dt_s * a
+        x_prev = m @ physical - 0.5 * self.dt_s * (b @ u_prev)
+        self._x_prev = x_prev
+        self._last_block = None
+        self._x = self.discrete.a @ x_prev + self.discrete.b @ u_prev
+
+    def _lifted_matrices(self):
+        if self._lifted is None:
+            self._lifted = self._lifted_for(self.block_length)
+        return self._lifted
+
+    def _lifted_for(self, block):
+        """Markov (Toeplitz), observability, reachability and transition matrices of a block."""
+        d = self.discrete
+        n_out, n_in = d.c.shape[0], d.b.shape[1]
+        powers = [np.eye(self.n_states)]
+        for _ in range(block):
+            powers.append(d.a @ powers[-1])
+        markov = [d.d] + [d.c @ powers[i - 1] @ d.b for i in range(1, block)]
+        toeplitz = np.zeros((block * n_out, block * n_in))
+        for row in range(block):
+            for col in range(row + 1):
+                toeplitz[row * n_out:(row + 1) * n_out,
+                         col * n_in:(col + 1) * n_in] = markov[row - col]
+        observability = np.vstack([d.c @ powers[r] for r in range(block)])
+        reachability = np.hstack([powers[block - 1 - c] @ d.b for c in range(block)])
+        # Stored transposed so the products below are row-major GEMMs over all blocks.
+        return (np.ascontiguousarray(toeplitz.T), np.ascontiguousarray(observability.T),
+                np.ascontiguousarray(reachability.T), powers[block])
+
+    def run(self, eta_m):
+        """
+        Step the model over a block of inputs.
+
+        Parameters
+        ----------
+        eta_m : array_like
+            Irregularity under axles 1..4 at consecutive steps [m], shape (n, 4).
+
+        Returns
+        -------
+        numpy.ndarray
+            Delta Q_1..4 [N], shape (n, 4).
+
+        """
+        u = np.asarray(eta_m, dtype=float)
+        if u.ndim != 2 or u.shape[1] != 4:
+            raise ValueError(f'eta_m must have shape (n, 4), got {u.shape}')
+        n = u.shape[0]
+        forces = np.empty((n, 4))
+        if n == 0:
+            return forces
+        if n <= SHORT_BLOCK_MAX_STEPS:
+            return self._run_short(u)
+        block = self.block_length
+        # Keep at least the final step for the direct update, so x_d[n-1] is known exactly
+        # (a parameter rebuild re-takes the last step from it).
+        n_lifted = ((n - 1) // block) * block
+        if n_lifted:
+            forces[:n_lifted] = self._run_lifted(u[:n_lifted])
+        stacked = self._stacked
+        n_states = self.n_states
+        joint = np.empty(n_states + 4)
+        x_prev = self._x_prev
+        joint[:n_states] = self._x
+        for k in range(n_lifted, n):
+            joint[n_states:] = u[k]
+            x_prev = joint[:n_states].copy()
+            result = stacked @ joint
+            forces[k] = result[:4]
+            joint[:n_states] = result[4:]
+        self._x, self._x_prev, self._u_prev = joint[:n_states].copy(), x_prev, u[-1].copy()
+        self._last_block = None
+        return forces
+
+    def _run_short(self, u):
+        """
+        Step a short block (the live path: a few steps per sample) in lifted form.
+
+        Two small matrix products instead of a Python loop over the steps, whose per-step
+        overhead dominates at this size. The state before the last step, needed only by a
+        parameter rebuild, is re-derived on demand from the block kept here.
+        """
+        n = u.shape[0]
+        matrices = self._short_blocks.get(n)
+        if matrices is None:
+            matrices = self._short_blocks[n] = self._lifted_for(n)
+        toeplitz_t, observability_t, reachability_t, transition = matrices
+        flat = u.reshape(4 * n)
+        x = self._x
+        forces = (x @ observability_t + flat @ toeplitz_t).reshape(n, 4)
+        self._last_block = (x, u.copy())
+        self._x = transition @ x + flat @ reachability_t
+        self._x_prev = None
+        self._u_prev = u[-1].copy()
+        return forces
+
+    def _run_lifted(self, u):
+        toeplitz_t, observability_t, reachability_t, transition = self._lifted_matrices()
+        block = self.block_length
+        n_blocks = u.shape[0] // block
+        inputs = u.reshape(n_blocks, block * 4)
+        driven = inputs @ reachability_t
+        starts = np.empty((n_blocks, self.n_states))
+        x = self._x
+        for i in range(n_blocks):
+            starts[i] = x
+            x = transition @ x + driven[i]
+        self._x = x
+        return (starts @ observability_t + inputs @ toeplitz_t).reshape(n_blocks * block, 4)

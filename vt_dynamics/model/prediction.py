@@ -1,0 +1,151 @@
+"""
+The force monitor's prediction: sigma_Q and the best primary damping, computed off the caller.
+
+The frequency-domain integrals take from tens of milliseconds to seconds, so they run on one
+worker thread; the caller (a ROS timer) asks again every period and reads what is ready.
+sigma_Q is recomputed when the speed moves by more than ``SIGMA_SPEED_TOLERANCE``; the best
+damping is cached per speed band. A change of the model (:meth:`PredictionCache.reset`) drops
+what was cached and ignores the jobs still running for the old model.
+"""
+
+from concurrent.futures import ThreadPoolExecutor
+import math
+import threading
+
+import numpy as np
+
+from .frequency import best_primary_damping, sigma_q
+
+#: Relative speed change that triggers a new sigma_Q prediction [-].
+SIGMA_SPEED_TOLERANCE = 1e-3
+#: The axle whose sigma_Q the best damping minimises: the rear axle, the most loaded (paper).
+ADVISED_AXLE = 4
+
+
+class PredictionCache:
+    """
+    sigma_Q1..4 at the current speed and zeta_b minimising sigma_Q4 per speed band.
+
+    Parameters
+    ----------
+    params : VehicleTrackParameters
+        The model predicted for.
+    speed_band_mps : float
+        Width of the speed bands that cache the best damping [m/s].
+
+    """
+
+    def __init__(self, params, speed_band_mps):
+        if not (math.isfinite(speed_band_mps) and speed_band_mps > 0.0):
+            raise ValueError(f'speed_band_mps = {speed_band_mps!r} must be a positive finite '
+                             'speed [m/s]')
+        self.speed_band_mps = float(speed_band_mps)
+        # Written by the worker's done-callbacks, read by the caller's timers.
+        self._lock = threading.Lock()
+        self._params = params
+        self._generation = 0
+        self._sigma_n = None
+        self._sigma_speed_mps = math.nan
+        self._sigma_pending = False
+        self._best_by_band = {}
+        self._best_pending = set()
+        #: The latest failure of a prediction job, in words ('' if none).
+        self.error = ''
+        self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix='prediction')
+
+    @property
+    def params(self):
+        """Return the model predicted for."""
+        return self._params
+
+    def reset(self, params):
+        """Predict for ``params`` from now on; forget what was computed for the old model."""
+        with self._lock:
+            self._params = params
+            self._generation += 1
+            self._sigma_n = None
+            self._sigma_speed_mps = math.nan
+            self._best_by_band = {}
+
+    def _band_key(self, speed_mps):
+        return int(round(speed_mps / self.speed_band_mps))
+
+    def update(self, speed_mps, track, wavelength_band_m):
+        """
+        Start the jobs that ``speed_mps`` needs and that are neither cached nor running.
+
+        Parameters
+        ----------
+        speed_mps : float
+            Vehicle speed [m/s]; not positive or NaN: nothing to do.
+        track : str
+            ORE track level ('low' or 'high').
+        wavelength_band_m : tuple of float
+            (shortest, longest) irregularity wavelength [m].
+
+        """
+        if not (math.isfinite(speed_mps) and speed_mps > 0.0):
+            return
+        with self._lock:
+            params, generation = self._params, self._generation
+            stale = (self._sigma_n is None or abs(speed_mps - self._sigma_speed_mps)
+                     > SIGMA_SPEED_TOLERANCE * speed_mps)
+            submit_sigma = stale and not self._sigma_pending
+            if submit_sigma:
+                self._sigma_pending = True
+            key = self._band_key(speed_mps)
+            submit_best = key not in self._best_by_band and key not in self._best_pending
+            if submit_best:
+                self._best_pending.add(key)
+        if submit_sigma:
+            future = self._worker.submit(sigma_q, params, speed_mps, track, wavelength_band_m)
+            future.add_done_callback(
+                lambda done: self._sigma_done(done, generation, speed_mps))
+        if submit_best:
+            band_speed = max(key, 1) * self.speed_band_mps
+            future = self._worker.submit(best_primary_damping, params, band_speed,
+                                         ADVISED_AXLE, track, wavelength_band_m)
+            future.add_done_callback(lambda done: self._best_done(done, generation, key))
+
+    def _sigma_done(self, future, generation, speed_mps):
+        with self._lock:
+            self._sigma_pending = False
+            if generation != self._generation or future.cancelled():
+                return
+            error = future.exception()
+            if error is not None:
+                self.error = f'sigma_q failed: {error}'
+                return
+            self._sigma_n = np.asarray(future.result(), dtype=float)
+            self._sigma_speed_mps = speed_mps
+
+    def _best_done(self, future, generation, key):
+        with self._lock:
+            self._best_pending.discard(key)
+            if generation != self._generation or future.cancelled():
+                return
+            error = future.exception()
+            if error is not None:
+                self.error = f'best_primary_damping failed: {error}'
+                return
+            self._best_by_band[key] = future.result()
+
+    def predicted_sigma_n(self):
+        """sigma_Q1..4 [N], shape (4,), at the latest predicted speed; NaNs until known."""
+        sigma = self._sigma_n
+        return np.full(4, math.nan) if sigma is None else sigma
+
+    def best_primary_damping_ratio(self, speed_mps):
+        """Return the cached zeta_b minimising sigma_Q4 in the speed band, NaN if not ready."""
+        if not math.isfinite(speed_mps):
+            return math.nan
+        best = self._best_by_band.get(self._band_key(speed_mps))
+        return math.nan if best is None else best.primary_damping_ratio
+
+    def wait_idle(self, timeout_s=None):
+        """Block until the jobs submitted so far are done (for tests and tools)."""
+        self._worker.submit(lambda: None).result(timeout=timeout_s)
+
+    def close(self):
+        """Stop the worker without waiting for a running job."""
+        self._worker.shutdown(wait=False, cancel_futures=True)
