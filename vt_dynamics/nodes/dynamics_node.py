@@ -62,8 +62,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, WrenchStamped
 import numpy as np
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
@@ -74,6 +73,7 @@ from vt_dynamics.io.cdr import WrenchTemplate
 from vt_dynamics.model.engine import INPUT_LOST, InputLimits, REJECTION_KINDS, RESYNC_KINDS
 from vt_dynamics.model.engine import StreamingEngine
 from vt_dynamics.model.parameters import ParameterError
+from vt_dynamics.nodes.options import declare_options, Option
 from vt_dynamics.nodes.ros_parameters import declare_vehicle_parameters
 from vt_dynamics.nodes.ros_parameters import touches_vehicle_parameters
 from vt_dynamics.nodes.ros_parameters import vehicle_parameters_from_node
@@ -91,46 +91,40 @@ INPUT_TIMEOUT_S = 2.0
 #: Samples taken per wake-up at most, so the executor is serviced between batches.
 TAKE_BATCH = 256
 
-#: Node options: name -> (default, description, read_only, range or None).
+#: Node options (nodes/options.py).
 _OPTIONS = {
-    'rate_hz': (1000.0, 'internal step rate = output rate [Hz]; its period must be whole ns',
-                True, (1.0, 100000.0)),
-    'max_irregularity_m': (0.1, 'largest accepted |z| of an input sample [m]', True, None),
-    'max_speed_mps': (120.0, 'largest accepted implied speed between samples [m/s]', True,
-                      None),
-    'max_gap_m': (5.0, 'a chainage step above this re-synchronises [m]', True, None),
-    'max_gap_s': (2.0, 'a stamp step above this re-synchronises [s]', True, None),
-    'publish_decimation': (1, 'publish every Nth output step (stamps stay on the grid) [1]',
-                           True, (1, 1000000)),
-    'input_reliability': ('reliable', f"QoS reliability of {INPUT_TOPIC}: 'reliable' or "
-                          "'best_effort'", True, None),
-    'input_depth': (1000, f'QoS keep-last depth of {INPUT_TOPIC} [messages]', True,
-                    (1, 1000000)),
-    'input_history': ('keep_last', f"QoS history of {INPUT_TOPIC}: 'keep_last' (a "
-                      'reader a full depth behind loses samples, counted as input_lost) or '
-                      "'keep_all' (lossless: a faster writer is held back)", True, None),
-    'output_reliability': ('reliable', f'QoS reliability of {contract.FORCE_TOPIC_FAMILY}: '
-                           "'reliable' or 'best_effort'", True, None),
-    'output_depth': (1000, f'QoS keep-last depth of {contract.FORCE_TOPIC_FAMILY} [messages]',
-                     True, (1, 1000000)),
-    'output_history': ('keep_last', f'QoS history of {contract.FORCE_TOPIC_FAMILY}: '
-                       "'keep_last' or "
-                       "'keep_all' (lossless: publishing waits for the slowest keep_all "
-                       'reader, which holds back the input in turn)', True, None),
-    'diagnostics_period_s': (1.0, f'period of the {DIAGNOSTICS_TOPIC} status [s]', True, None),
+    'rate_hz': Option(
+        1000.0, 'internal step rate = output rate [Hz]; its period must be whole ns', unit='Hz',
+        value_range=(1.0, 100000.0)),
+    'max_irregularity_m': Option(0.1, 'largest accepted |z| of an input sample [m]', unit='m'),
+    'max_speed_mps': Option(
+        120.0, 'largest accepted implied speed between samples [m/s]', unit='m/s'),
+    'max_gap_m': Option(5.0, 'a chainage step above this re-synchronises [m]', unit='m'),
+    'max_gap_s': Option(2.0, 'a stamp step above this re-synchronises [s]', unit='s'),
+    'publish_decimation': Option(
+        1, 'publish every Nth output step (stamps stay on the grid) [1]',
+        value_range=(1, 1000000)),
+    'input_reliability': Option(
+        'reliable', f"QoS reliability of {INPUT_TOPIC}: 'reliable' or 'best_effort'"),
+    'input_depth': Option(
+        1000, f'QoS keep-last depth of {INPUT_TOPIC} [messages]', unit='messages',
+        value_range=(1, 1000000)),
+    'input_history': Option(
+        'keep_last', f"QoS history of {INPUT_TOPIC}: 'keep_last' (a "
+        'reader a full depth behind loses samples, counted as input_lost) or '
+        "'keep_all' (lossless: a faster writer is held back)"),
+    'output_reliability': Option(
+        'reliable', f'QoS reliability of {contract.FORCE_TOPIC_FAMILY}: '
+        "'reliable' or 'best_effort'"),
+    'output_depth': Option(
+        1000, f'QoS keep-last depth of {contract.FORCE_TOPIC_FAMILY} [messages]', unit='messages',
+        value_range=(1, 1000000)),
+    'output_history': Option(
+        'keep_last', f"QoS history of {contract.FORCE_TOPIC_FAMILY}: 'keep_last' or "
+        "'keep_all' (lossless: publishing waits for the slowest keep_all "
+        'reader, which holds back the input in turn)'),
+    'diagnostics_period_s': Option(1.0, f'period of the {DIAGNOSTICS_TOPIC} status [s]', unit='s'),
 }
-
-
-def _option_descriptor(name, default, description, read_only, value_range):
-    descriptor = ParameterDescriptor(name=name, description=description, read_only=read_only)
-    if value_range is not None:
-        if isinstance(default, int):
-            descriptor.integer_range = [IntegerRange(
-                from_value=value_range[0], to_value=value_range[1], step=1)]
-        else:
-            descriptor.floating_point_range = [FloatingPointRange(
-                from_value=value_range[0], to_value=value_range[1], step=0.0)]
-    return descriptor
 
 
 class DynamicsNode(Node):
@@ -154,9 +148,7 @@ class DynamicsNode(Node):
     def __init__(self, node_name='dynamics_node', **kwargs):
         super().__init__(node_name, **kwargs)
         params = declare_vehicle_parameters(self, dynamic_ratios=True)
-        for name, (default, description, read_only, value_range) in _OPTIONS.items():
-            self.declare_parameter(name, default, _option_descriptor(
-                name, default, description, read_only, value_range))
+        declare_options(self, _OPTIONS)
         self.declare_parameter('static_wheel_load_n', float(params.static_wheel_load_n),
                                ParameterDescriptor(
                                    name='static_wheel_load_n', read_only=True,

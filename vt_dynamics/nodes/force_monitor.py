@@ -19,7 +19,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import JointTrajectory
@@ -29,21 +29,17 @@ from vt_dynamics.analysis.axle_tracker import AxleTracker, require_positive  # n
 from vt_dynamics.analysis.limits import (check_wheel_forces, GMTT0088_SOURCE,
                                          GMTT0088_WHEEL_FORCE_LIMIT_N, Limit, OK, WARN, worst)
 from vt_dynamics.analysis.spectra import pack_spectrum
-from vt_dynamics.contract import NANOSECONDS_PER_SECOND
+from vt_dynamics.contract import (AXLES, BATCH_TOPIC, DIAGNOSTICS_TOPIC, FORCE_TOPICS,
+                                  NANOSECONDS_PER_SECOND, PSD_TOPICS, RMS_TOPICS)
 from vt_dynamics.io.cdr import CdrError, decode_force_batch, decode_wrench_force_z
 from vt_dynamics.model.prediction import PredictionCache
-from vt_dynamics.nodes.ros_parameters import declare_vehicle_parameters
-from vt_dynamics.nodes.ros_parameters import touches_vehicle_parameters
-from vt_dynamics.nodes.ros_parameters import vehicle_parameters_from_node
+from vt_dynamics.nodes.options import declare_options, Option
+from vt_dynamics.nodes.ros_parameters import (declare_vehicle_parameters,
+                                              touches_vehicle_parameters,
+                                              vehicle_parameters_from_node)
 from vt_dynamics.nodes.runner import run_node
 from vt_dynamics.nodes.streams import stream_qos, StreamReader
 
-AXLES = contract.AXLES
-FORCE_TOPICS = contract.FORCE_TOPICS
-BATCH_TOPIC = contract.BATCH_TOPIC
-RMS_TOPICS = contract.RMS_TOPICS
-PSD_TOPICS = contract.PSD_TOPICS
-DIAGNOSTICS_TOPIC = contract.DIAGNOSTICS_TOPIC
 #: Suffix of the dynamics node's status that carries implied_speed_mps.
 INPUT_STREAM_SUFFIX = contract.NODE_STATUS_SUFFIX
 #: Period of the timer that hands the accumulated messages to numpy [s].
@@ -51,37 +47,49 @@ PROCESS_PERIOD_S = 0.05
 #: Force messages taken per topic and wake-up at most.
 TAKE_BATCH = 1024
 
-#: name -> (default, description, read_only). Units are in the names and descriptions.
+#: Node options (nodes/options.py).
 PARAMETERS = {
-    'window_s': (10.0, 'sliding RMS window [s] of stamps', True),
-    'publish_hz': (1.0, f'rate of {contract.FORCE_TOPIC_FAMILY}/rms [Hz]', True),
-    'spectrum_period_s': (5.0, 'wall time between Welch spectra [s]', True),
-    'spectrum_window_s': (20.0, 'signal length analysed per spectrum [s]', True),
-    'spectrum_segment_s': (2.0, 'Welch segment [s]; bin spacing 1/segment [Hz]', True),
-    'speed_mps': (-1.0, 'speed for the prediction [m/s]; <= 0: implied_speed_mps of the '
-                  f'dynamics node from {DIAGNOSTICS_TOPIC}', False),
-    'track': ('low', "ORE track level of the prediction: 'low' or 'high'", False),
-    'wavelength_min_m': (3.0, 'shortest irregularity wavelength of the prediction [m] '
-                         '(the irregularity source default)', False),
-    'wavelength_max_m': (100.0, 'longest irregularity wavelength of the prediction [m]',
-                         False),
-    'speed_band_mps': (1.0, 'width of the speed bands caching best_primary_damping [m/s]',
-                       True),
-    'total_force_limit_n': (GMTT0088_WHEEL_FORCE_LIMIT_N,
-                            'limit on Q0 + dQ [N]; default GM/TT0088 322 kN', False),
-    'dynamic_force_limit_n': (0.0, 'limit on max |dQ| [N]; 0 = off', False),
-    'rms_limit_n': (0.0, 'limit on the sliding RMS of dQ [N]; 0 = off', False),
-    'warn_fraction': (0.9, 'fraction of a limit from which the status warns [-]', False),
-    'stale_timeout_s': (2.0, 'no force message for this long -> WARN stale input [s]', False),
-    'max_gap_s': (2.0, 'a forward stamp jump above this is a restart, not a gap [s]', True),
-    'diagnostics_period_s': (1.0, f'period of the {DIAGNOSTICS_TOPIC} statuses [s]', True),
-    'input_depth': (10000, 'QoS keep-last depth of the force subscriptions [messages] '
-                    '(reliable; absorbs pauses of the processing)', True),
-    'input_history': ('keep_last', "QoS history of the force subscriptions: 'keep_last' "
-                      "(losses counted as input_lost) or 'keep_all' (lossless with a "
-                      'keep_all dynamics node: it is held back instead)', True),
-    'input_topics': ('batch', f"'batch': {BATCH_TOPIC} (one message per input sample, "
-                     f"about 14x fewer messages); 'per_axle': {FORCE_TOPICS[0]}..4", True),
+    'window_s': Option(10.0, 'sliding RMS window [s] of stamps', unit='s'),
+    'publish_hz': Option(1.0, f'rate of {contract.FORCE_TOPIC_FAMILY}/rms [Hz]', unit='Hz'),
+    'spectrum_period_s': Option(5.0, 'wall time between Welch spectra [s]', unit='s'),
+    'spectrum_window_s': Option(20.0, 'signal length analysed per spectrum [s]', unit='s'),
+    'spectrum_segment_s': Option(2.0, 'Welch segment [s]; bin spacing 1/segment [Hz]', unit='s'),
+    'speed_mps': Option(
+        -1.0, 'speed for the prediction [m/s]; <= 0: implied_speed_mps of the '
+        f'dynamics node from {DIAGNOSTICS_TOPIC}', unit='m/s', read_only=False),
+    'track': Option('low', "ORE track level of the prediction: 'low' or 'high'", read_only=False),
+    'wavelength_min_m': Option(
+        3.0, 'shortest irregularity wavelength of the prediction [m] '
+        '(the irregularity source default)', unit='m', read_only=False),
+    'wavelength_max_m': Option(
+        100.0, 'longest irregularity wavelength of the prediction [m]', unit='m', read_only=False),
+    'speed_band_mps': Option(
+        1.0, 'width of the speed bands caching best_primary_damping [m/s]', unit='m/s'),
+    'total_force_limit_n': Option(
+        GMTT0088_WHEEL_FORCE_LIMIT_N, 'limit on Q0 + dQ [N]; default GM/TT0088 322 kN', unit='N',
+        read_only=False),
+    'dynamic_force_limit_n': Option(
+        0.0, 'limit on max |dQ| [N]; 0 = off', unit='N', read_only=False),
+    'rms_limit_n': Option(
+        0.0, 'limit on the sliding RMS of dQ [N]; 0 = off', unit='N', read_only=False),
+    'warn_fraction': Option(
+        0.9, 'fraction of a limit from which the status warns [-]', read_only=False),
+    'stale_timeout_s': Option(
+        2.0, 'no force message for this long -> WARN stale input [s]', unit='s', read_only=False),
+    'max_gap_s': Option(
+        2.0, 'a forward stamp jump above this is a restart, not a gap [s]', unit='s'),
+    'diagnostics_period_s': Option(
+        1.0, f'period of the {DIAGNOSTICS_TOPIC} statuses [s]', unit='s'),
+    'input_depth': Option(
+        10000, 'QoS keep-last depth of the force subscriptions [messages] '
+        '(reliable; absorbs pauses of the processing)', unit='messages'),
+    'input_history': Option(
+        'keep_last', "QoS history of the force subscriptions: 'keep_last' "
+        "(losses counted as input_lost) or 'keep_all' (lossless with a "
+        'keep_all dynamics node: it is held back instead)'),
+    'input_topics': Option(
+        'batch', f"'batch': {BATCH_TOPIC} (one message per input sample, "
+        f"about 14x fewer messages); 'per_axle': {FORCE_TOPICS[0]}..4"),
 }
 
 
@@ -106,9 +114,7 @@ class ForceMonitor(Node):
     def __init__(self, node_name='force_monitor', **kwargs):
         super().__init__(node_name, **kwargs)
         self._params = declare_vehicle_parameters(self, dynamic_ratios=True)
-        for name, (default, description, read_only) in PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(
-                name=name, description=description, read_only=read_only))
+        declare_options(self, PARAMETERS)
         value = self._value
         for name in ('publish_hz', 'spectrum_period_s', 'speed_band_mps',
                      'diagnostics_period_s'):

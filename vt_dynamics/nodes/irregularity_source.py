@@ -34,7 +34,6 @@ import time
 
 from geometry_msgs.msg import PointStamped
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.node import Node
@@ -43,6 +42,7 @@ from rclpy.parameter import Parameter
 from vt_dynamics.contract import IRREGULARITY_TOPIC, NANOSECONDS_PER_SECOND, TRACK_FRAME
 # The profile and its stamps live in the model layer, shared with `vt-dynamics make-profile`.
 from vt_dynamics.model.profile_source import build_profile, build_schedule, relative_stamps_ns
+from vt_dynamics.nodes.options import declare_options, Option
 from vt_dynamics.nodes.runner import run_node
 from vt_dynamics.nodes.streams import publish_until_sent, stream_qos
 
@@ -55,32 +55,37 @@ SUBSCRIBER_SETTLE_S = 0.5
 #: How long to wait at the end for reliable subscribers to acknowledge everything [s].
 ACK_TIMEOUT_S = 5.0
 
-#: name -> (default, description); parameters without a default are declared by type.
+#: Node options (nodes/options.py); speed_profile has no default and is declared by type.
 _PARAMETERS = {
-    'track': ('low', "ORE track level of the synthetic profile: 'low' or 'high'"),
-    'wavelength_min_m': (3.0, 'shortest wavelength of the synthetic profile [m]'),
-    'wavelength_max_m': (100.0, 'longest wavelength of the synthetic profile [m]'),
-    'seed': (0, 'seed of the random phases (same seed, same profile)'),
-    'spacing_m': (0.25, 'sample spacing of the synthetic profile [m]'),
-    'length_m': (20000.0, 'length of the synthetic profile [m]'),
-    'csv_path': ('', 'chainage_m,z_m profile file to publish instead of a synthetic one'),
-    'defect_chainage_m': (0.0, 'chainage of the deepest point of an isolated cosine dip [m]'),
-    'defect_length_m': (1.0, 'length of the cosine dip [m]'),
-    'defect_depth_m': (0.0, 'depth of the cosine dip [m] (>= 0; 0 = no defect)'),
-    'speed_mps': (250.0 / 3.6, 'constant vehicle speed [m/s] (default 250 km/h)'),
-    'speed_profile': (Parameter.Type.DOUBLE_ARRAY,
-                      'speed schedule [x0, v0, x1, v1, ...]: chainage [m], speed [m/s], '
-                      'piecewise linear; overrides speed_mps when given'),
-    'stamp_origin_s': (-1.0, 'stamp of the first sample [s]; < 0: the wall clock at start'),
-    'time_scale': (1.0, 'publishing pace against the wall clock (1 = real time, 2 = twice '
-                   'as fast)'),
-    'wait_for_subscribers': (0, 'wait for this many matched subscribers before starting'),
-    'exit_when_done': (False, 'exit (code 0) at the end of the profile instead of idling'),
-    'output_reliability': ('reliable', "QoS reliability: 'reliable' or 'best_effort'"),
-    'output_depth': (1000, 'QoS keep-last depth [messages]'),
-    'output_history': ('keep_last', "QoS history: 'keep_last' or 'keep_all' (lossless: "
-                       'publishing waits for the slowest keep_all reader; the pace then '
-                       'falls behind time_scale, never a sample is skipped)'),
+    'track': Option('low', "ORE track level of the synthetic profile: 'low' or 'high'"),
+    'wavelength_min_m': Option(3.0, 'shortest wavelength of the synthetic profile [m]', unit='m'),
+    'wavelength_max_m': Option(100.0, 'longest wavelength of the synthetic profile [m]', unit='m'),
+    'seed': Option(0, 'seed of the random phases (same seed, same profile)'),
+    'spacing_m': Option(0.25, 'sample spacing of the synthetic profile [m]', unit='m'),
+    'length_m': Option(20000.0, 'length of the synthetic profile [m]', unit='m'),
+    'csv_path': Option('', 'chainage_m,z_m profile file to publish instead of a synthetic one'),
+    'defect_chainage_m': Option(
+        0.0, 'chainage of the deepest point of an isolated cosine dip [m]', unit='m'),
+    'defect_length_m': Option(1.0, 'length of the cosine dip [m]', unit='m'),
+    'defect_depth_m': Option(0.0, 'depth of the cosine dip [m] (>= 0; 0 = no defect)', unit='m'),
+    'speed_mps': Option(
+        250.0 / 3.6, 'constant vehicle speed [m/s] (default 250 km/h)', unit='m/s'),
+    'speed_profile': Option(
+        Parameter.Type.DOUBLE_ARRAY,
+        'speed schedule [x0, v0, x1, v1, ...]: chainage [m], speed [m/s], '
+        'piecewise linear; overrides speed_mps when given'),
+    'stamp_origin_s': Option(
+        -1.0, 'stamp of the first sample [s]; < 0: the wall clock at start', unit='s'),
+    'time_scale': Option(
+        1.0, 'publishing pace against the wall clock (1 = real time, 2 = twice as fast)'),
+    'wait_for_subscribers': Option(0, 'wait for this many matched subscribers before starting'),
+    'exit_when_done': Option(False, 'exit (code 0) at the end of the profile instead of idling'),
+    'output_reliability': Option('reliable', "QoS reliability: 'reliable' or 'best_effort'"),
+    'output_depth': Option(1000, 'QoS keep-last depth [messages]', unit='messages'),
+    'output_history': Option(
+        'keep_last', "QoS history: 'keep_last' or 'keep_all' (lossless: "
+        'publishing waits for the slowest keep_all reader; the pace then '
+        'falls behind time_scale, never a sample is skipped)'),
 }
 
 
@@ -104,9 +109,7 @@ class IrregularitySource(Node):
 
     def __init__(self, node_name='irregularity_source', **kwargs):
         super().__init__(node_name, **kwargs)
-        for name, (default, description) in _PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(
-                name=name, description=description, read_only=True))
+        declare_options(self, _PARAMETERS)
         value = self._value
         chainage, z_up = build_profile(
             track=value('track'), wavelength_min_m=value('wavelength_min_m'),
