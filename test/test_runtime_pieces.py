@@ -34,19 +34,21 @@ def test_prediction_cache_computes_what_the_model_does():
         cache.close()
 
 
+def _predicted(cache, track='low'):
+    cache.update(SPEED_MPS, track, BAND_M)
+    cache.wait_idle(timeout_s=60.0)
+    return cache.predicted_sigma_n().copy()
+
+
 def test_prediction_cache_reset_forgets_the_old_model():
     cache = PredictionCache(VehicleTrackParameters(), speed_band_mps=1.0)
     try:
-        cache.update(SPEED_MPS, 'low', BAND_M)
-        cache.wait_idle(timeout_s=60.0)
-        before = cache.predicted_sigma_n().copy()
+        before = _predicted(cache)
         stiffer = VehicleTrackParameters().with_damping_ratios(primary=0.35)
         cache.reset(stiffer)
         assert cache.params is stiffer
         assert np.all(np.isnan(cache.predicted_sigma_n()))
-        cache.update(SPEED_MPS, 'low', BAND_M)
-        cache.wait_idle(timeout_s=60.0)
-        after = cache.predicted_sigma_n()
+        after = _predicted(cache)
         np.testing.assert_array_equal(after, sigma_q(stiffer, SPEED_MPS, 'low', BAND_M))
         assert not np.array_equal(before, after)
     finally:
@@ -56,8 +58,7 @@ def test_prediction_cache_reset_forgets_the_old_model():
 def test_prediction_cache_reports_a_failed_job_in_words():
     cache = PredictionCache(VehicleTrackParameters(), speed_band_mps=1.0)
     try:
-        cache.update(SPEED_MPS, 'no such level', BAND_M)
-        cache.wait_idle(timeout_s=60.0)
+        assert np.all(np.isnan(_predicted(cache, 'no such level')))
         assert cache.error.startswith(('sigma_q failed: ', 'best_primary_damping failed: '))
         assert np.all(np.isnan(cache.predicted_sigma_n()))
     finally:

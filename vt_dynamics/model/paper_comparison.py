@@ -200,31 +200,38 @@ def trend_findings(result):
         curves = result.figure_curves(figure)
         return curves, [c.best[STUDIED_AXLE].primary_damping_ratio for c in curves]
 
+    def everywhere(curves, compare):
+        """Whether each curve's Delta Q_4 compares so with the previous one at every zeta_b."""
+        return all(np.all(compare(b.sigma_n[:, 3], a.sigma_n[:, 3]))
+                   for a, b in zip(curves, curves[1:]))
+
+    def best_text(bests):
+        return 'best ' + ', '.join(f'{b:.3f}' for b in bests)
+
     curves, bests = family('fig3')
-    lowers = all(np.all(b.sigma_n[:, 3] < a.sigma_n[:, 3]) for a, b in zip(curves, curves[1:]))
+    lowers = everywhere(curves, np.less)
     findings.append(('a higher zeta_c lowers Delta Q_4 (at every zeta_b)',
                      'at every grid zeta_b' if lowers else 'not at every zeta_b', lowers))
     findings.append(('the best zeta_b is not significantly influenced by zeta_c',
-                     'best ' + ', '.join(f'{b:.3f}' for b in bests)
+                     best_text(bests)
                      + f' for zeta_c = {", ".join(f"{c.value:g}" for c in curves)}',
                      max(bests) - min(bests) < 0.03))
     curves, bests = family('fig4')
-    raises = all(np.all(b.sigma_n[:, 3] > a.sigma_n[:, 3]) for a, b in zip(curves, curves[1:]))
+    raises = everywhere(curves, np.greater)
     findings.append(('heavier axles raise Delta Q_4 and lower the best zeta_b',
                      ('higher at every grid zeta_b' if raises else 'not higher everywhere')
-                     + '; best ' + ', '.join(f'{b:.3f}' for b in bests),
+                     + '; ' + best_text(bests),
                      raises and all(b < a for a, b in zip(bests, bests[1:]))))
     curves, bests = family('fig6')
-    lowers = all(np.all(b.sigma_n[:, 3] < a.sigma_n[:, 3]) for a, b in zip(curves, curves[1:]))
+    lowers = everywhere(curves, np.less)
     findings.append(('a longer carbody wheelbase lowers Delta Q_4 irrespective of zeta_b',
                      'at every grid zeta_b' if lowers else 'not at every zeta_b', lowers))
     findings.append(('the best zeta_b does not change with the carbody wheelbase',
-                     'best ' + ', '.join(f'{b:.3f}' for b in bests)
-                     + f' (spread {max(bests) - min(bests):.3f})',
+                     best_text(bests) + f' (spread {max(bests) - min(bests):.3f})',
                      max(bests) - min(bests) < 0.01))
     curves, bests = family('fig5')
     findings.append(('a shorter bogie wheelbase raises the best zeta_b (0.09 -> 0.11)',
-                     'best ' + ', '.join(f'{b:.3f}' for b in bests)
+                     best_text(bests)
                      + ' for 2a_b = ' + ', '.join(f'{c.value:g}' for c in curves) + ' m',
                      bests[0] > bests[1]))
     return findings

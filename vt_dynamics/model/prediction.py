@@ -98,37 +98,42 @@ class PredictionCache:
             if submit_best:
                 self._best_pending.add(key)
         if submit_sigma:
-            future = self._worker.submit(sigma_q, params, speed_mps, track, wavelength_band_m)
-            future.add_done_callback(
-                lambda done: self._sigma_done(done, generation, speed_mps))
+            self._submit(generation, self._store_sigma(speed_mps), sigma_q, params, speed_mps,
+                         track, wavelength_band_m)
         if submit_best:
             band_speed = max(key, 1) * self.speed_band_mps
-            future = self._worker.submit(best_primary_damping, params, band_speed,
-                                         ADVISED_AXLE, track, wavelength_band_m)
-            future.add_done_callback(lambda done: self._best_done(done, generation, key))
+            self._submit(generation, self._store_best(key), best_primary_damping, params,
+                         band_speed, ADVISED_AXLE, track, wavelength_band_m)
 
-    def _sigma_done(self, future, generation, speed_mps):
-        with self._lock:
+    def _submit(self, generation, store, function, *args):
+        """
+        Run ``function(*args)`` on the worker; then ``store(result)`` under the lock.
+
+        ``result`` is None when the job failed (``error`` says why) or was for an older model.
+        """
+        def done(future):
+            with self._lock:
+                current = generation == self._generation and not future.cancelled()
+                error = future.exception() if current else None
+                if error is not None:
+                    self.error = f'{function.__name__} failed: {error}'
+                store(future.result() if current and error is None else None)
+        self._worker.submit(function, *args).add_done_callback(done)
+
+    def _store_sigma(self, speed_mps):
+        def store(result):
             self._sigma_pending = False
-            if generation != self._generation or future.cancelled():
-                return
-            error = future.exception()
-            if error is not None:
-                self.error = f'sigma_q failed: {error}'
-                return
-            self._sigma_n = np.asarray(future.result(), dtype=float)
-            self._sigma_speed_mps = speed_mps
+            if result is not None:
+                self._sigma_n = np.asarray(result, dtype=float)
+                self._sigma_speed_mps = speed_mps
+        return store
 
-    def _best_done(self, future, generation, key):
-        with self._lock:
+    def _store_best(self, key):
+        def store(result):
             self._best_pending.discard(key)
-            if generation != self._generation or future.cancelled():
-                return
-            error = future.exception()
-            if error is not None:
-                self.error = f'best_primary_damping failed: {error}'
-                return
-            self._best_by_band[key] = future.result()
+            if result is not None:
+                self._best_by_band[key] = result
+        return store
 
     def predicted_sigma_n(self):
         """sigma_Q1..4 [N], shape (4,), at the latest predicted speed; NaNs until known."""

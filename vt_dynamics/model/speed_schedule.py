@@ -98,24 +98,22 @@ class SpeedSchedule:
 
         Strictly increasing in chainage; zero at ``start_chainage_m``, negative before it.
         """
-        x = np.asarray(chainage_m, dtype=float)
-        segment = np.clip(np.searchsorted(self._chainage, x, side='right') - 1,
-                          0, self._chainage.size - 1)
-        s = x - self._chainage[segment]
-        v_a = self._speed[segment]
-        slope = np.concatenate((self._slope, [0.0]))[segment]
-        # Before the first point the speed is constant: the linear formula with zero slope.
-        slope = np.where(s < 0.0, 0.0, slope)
+        segment, s, v_a, slope = self._segments(self._chainage, chainage_m)
         time = self._knot_time[segment] + s / v_a * _log1p_ratio(slope * s / v_a)
         return time - self._time_offset
 
+    def _segments(self, knots, values):
+        """Segment index, offset into it, its start speed and slope, for each value."""
+        values = np.asarray(values, dtype=float)
+        segment = np.clip(np.searchsorted(knots, values, side='right') - 1,
+                          0, self._chainage.size - 1)
+        offset = values - knots[segment]
+        slope = np.concatenate((self._slope, [0.0]))[segment]
+        # Before the first point the speed is constant: the linear formula with zero slope.
+        return segment, offset, self._speed[segment], np.where(offset < 0.0, 0.0, slope)
+
     def chainage_at(self, time_s):
         """Chainage [m] the leading wheelset reaches at each time [s] (inverse of time_at)."""
-        t = np.asarray(time_s, dtype=float) + self._time_offset
-        segment = np.clip(np.searchsorted(self._knot_time, t, side='right') - 1,
-                          0, self._chainage.size - 1)
-        tau = t - self._knot_time[segment]
-        v_a = self._speed[segment]
-        slope = np.concatenate((self._slope, [0.0]))[segment]
-        slope = np.where(tau < 0.0, 0.0, slope)
+        segment, tau, v_a, slope = self._segments(
+            self._knot_time, np.asarray(time_s, dtype=float) + self._time_offset)
         return self._chainage[segment] + v_a * tau * _expm1_ratio(slope * tau)

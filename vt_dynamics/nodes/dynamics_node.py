@@ -91,6 +91,19 @@ INPUT_TIMEOUT_S = 2.0
 #: Samples taken per wake-up at most, so the executor is serviced between batches.
 TAKE_BATCH = 256
 
+
+def _qos_options(prefix, topic, keep_all_effect):
+    """Return the reliability, depth and history options of one stream (input or output)."""
+    return {
+        f'{prefix}_reliability': Option(
+            'reliable', f"QoS reliability of {topic}: 'reliable' or 'best_effort'"),
+        f'{prefix}_depth': Option(1000, f'QoS keep-last depth of {topic}', unit='messages',
+                                  value_range=(1, 1000000)),
+        f'{prefix}_history': Option(
+            'keep_last', f"QoS history of {topic}: 'keep_last' or 'keep_all' ({keep_all_effect})"),
+    }
+
+
 #: Node options (nodes/options.py).
 _OPTIONS = {
     'rate_hz': Option(
@@ -104,26 +117,12 @@ _OPTIONS = {
     'publish_decimation': Option(
         1, 'publish every Nth output step (stamps stay on the grid) [1]',
         value_range=(1, 1000000)),
-    'input_reliability': Option(
-        'reliable', f"QoS reliability of {INPUT_TOPIC}: 'reliable' or 'best_effort'"),
-    'input_depth': Option(
-        1000, f'QoS keep-last depth of {INPUT_TOPIC} [messages]', unit='messages',
-        value_range=(1, 1000000)),
-    'input_history': Option(
-        'keep_last', f"QoS history of {INPUT_TOPIC}: 'keep_last' (a "
-        'reader a full depth behind loses samples, counted as input_lost) or '
-        "'keep_all' (lossless: a faster writer is held back)"),
-    'output_reliability': Option(
-        'reliable', f'QoS reliability of {contract.FORCE_TOPIC_FAMILY}: '
-        "'reliable' or 'best_effort'"),
-    'output_depth': Option(
-        1000, f'QoS keep-last depth of {contract.FORCE_TOPIC_FAMILY} [messages]', unit='messages',
-        value_range=(1, 1000000)),
-    'output_history': Option(
-        'keep_last', f"QoS history of {contract.FORCE_TOPIC_FAMILY}: 'keep_last' or "
-        "'keep_all' (lossless: publishing waits for the slowest keep_all "
-        'reader, which holds back the input in turn)'),
     'diagnostics_period_s': Option(1.0, f'period of the {DIAGNOSTICS_TOPIC} status [s]', unit='s'),
+    **_qos_options('input', INPUT_TOPIC, 'lossless: a faster writer is held back; with '
+                   "'keep_last' a reader a full depth behind loses samples, counted as "
+                   'input_lost'),
+    **_qos_options('output', contract.FORCE_TOPIC_FAMILY, 'lossless: publishing waits for the '
+                   'slowest keep_all reader, which holds back the input in turn'),
 }
 
 
