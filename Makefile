@@ -9,7 +9,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
 export MPLBACKEND ?= Agg
 
-.PHONY: venv demo test test-busy test-all lint study bench clean
+.PHONY: venv demo test test-busy test-all lint study validation bench clean
 
 venv: $(STAMP)
 
@@ -40,6 +40,11 @@ lint: $(STAMP)
 study: $(STAMP)
 	$(BIN)/vt-dynamics study --out out/study $(ARGS)
 
+# docs/validation.md is generated: the full Section 4 study against the paper (about 10 s).
+validation: $(STAMP)
+	$(BIN)/vt-dynamics study --out out/study --validation docs/validation.md
+
+# Every benchmark; each writes its section of benchmarks/RESULTS.md (about 15 minutes).
 bench: $(STAMP)
 	for b in benchmarks/bench_*.py; do $(BIN)/python $$b || exit 1; done
 

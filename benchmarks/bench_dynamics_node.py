@@ -26,13 +26,12 @@ import time
 from geometry_msgs.msg import PointStamped, WrenchStamped
 import numpy as np
 import psutil
-import rclpy
-from rclpy.experimental import EventsExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from vt_dynamics.model.engine import StreamingEngine
 from vt_dynamics.model.irregularity import synthesise_ore_profile
 from vt_dynamics.model.parameters import VehicleTrackParameters
+from vt_dynamics.ros.background import InProcessNode
 from vt_dynamics.testing.measure import count_loss, latency_stats
 from vt_dynamics.testing.node_process import NodeProcess
 from vt_dynamics.testing.ros_env import isolated_ros_env, use_localhost_discovery
@@ -106,36 +105,36 @@ def run(duration_s, domain_id, start_node=None, reference=reference_first_appear
     env = isolated_ros_env(domain_id=domain_id)
     node = (start_node(env) if start_node is not None
             else NodeProcess('dynamics_node', env=env).start())
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain_id)
+    received = [{} for _ in range(4)]
+
+    class Bench(InProcessNode):
+        """Input publisher and raw force subscriptions, spun in this thread's pacing loop."""
+
+        def create_entities(self, node):
+            qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+            self.publisher = node.create_publisher(PointStamped, '/track/irregularity', qos)
+            self.subscriptions = [node.create_subscription(
+                WrenchStamped, f'/wheel_force/axle_{axle + 1}', on_raw(axle), qos, raw=True)
+                for axle in range(4)]
+
+    def on_raw(axle):
+        store = received[axle]
+        unpack = _STAMP.unpack_from
+
+        def callback(data):
+            sec, nanosec = unpack(data, 4)
+            store.setdefault(sec * 1_000_000_000 + nanosec, time.monotonic_ns())
+        return callback
+
+    bench = None
     try:
         node.wait_for_log('ready: ', timeout_s=30.0)
-        bench = rclpy.create_node('vt_bench', context=context)
-        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-        publisher = bench.create_publisher(PointStamped, '/track/irregularity', qos)
-        received = [{} for _ in range(4)]
-
-        def on_raw(axle):
-            store = received[axle]
-            unpack = _STAMP.unpack_from
-
-            def callback(data):
-                sec, nanosec = unpack(data, 4)
-                store.setdefault(sec * 1_000_000_000 + nanosec, time.monotonic_ns())
-            return callback
-
-        subscriptions = [bench.create_subscription(
-            WrenchStamped, f'/wheel_force/axle_{axle + 1}', on_raw(axle), qos, raw=True)
-            for axle in range(4)]
-        executor = EventsExecutor(context=context)
-        executor.add_node(bench)
-        deadline = time.monotonic() + 30.0
-        while not (publisher.get_subscription_count() >= 1
-                   and all(s.get_publisher_count() >= 1 for s in subscriptions)):
-            executor.spin_once(timeout_sec=0.05)
-            if time.monotonic() > deadline:
-                raise RuntimeError('the node did not match the benchmark')
-        executor.spin_once(timeout_sec=0.5)
+        bench = Bench(domain_id, 'vt_bench', executor='events', spin_thread=False)
+        publisher, executor = bench.publisher, bench.executor
+        if not bench.wait_until(lambda: publisher.get_subscription_count() >= 1 and all(
+                s.get_publisher_count() >= 1 for s in bench.subscriptions), timeout_s=30.0):
+            raise RuntimeError('the node did not match the benchmark')
+        bench.spin_for(0.5)
 
         message = PointStamped()
         message.header.frame_id = 'track'
@@ -159,13 +158,10 @@ def run(duration_s, domain_id, start_node=None, reference=reference_first_appear
             executor.spin_once(timeout_sec=0.0002)
         cpu_after = process.cpu_times()
         wall_s = time.monotonic() - wall_before
-        drain_until = time.monotonic() + 3.0
-        while time.monotonic() < drain_until:
-            executor.spin_once(timeout_sec=0.01)
-        executor.shutdown(timeout_sec=2.0)
-        bench.destroy_node()
+        bench.spin_for(3.0)  # drain
     finally:
-        context.try_shutdown()
+        if bench is not None:
+            bench.close()
         node.stop()
 
     cpu_s = (cpu_after.user - cpu_before.user) + (cpu_after.system - cpu_before.system)
@@ -206,4 +202,7 @@ def main(argv=None):
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    import results  # noqa: I100 (benchmarks/results.py, next to this script)
+    sys.exit(results.run_and_record(
+        'bench_dynamics_node',
+        'The live dynamics node at its default output (CPU, loss, latency)', main))

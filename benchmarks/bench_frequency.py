@@ -109,4 +109,7 @@ def main(argv=None):
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    import results  # noqa: I100 (benchmarks/results.py, next to this script)
+    sys.exit(results.run_and_record(
+        'bench_frequency',
+        'Frequency domain: the Fig. 2 grid, modal fast path against a solve per frequency', main))

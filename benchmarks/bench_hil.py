@@ -117,4 +117,7 @@ def main(argv=None):
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    import results  # noqa: I100 (benchmarks/results.py, next to this script)
+    sys.exit(results.run_and_record(
+        'bench_hil',
+        'HIL timing: a real-time run through the nodes, and the rclpy/DDS floor', main))

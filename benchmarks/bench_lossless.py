@@ -17,7 +17,8 @@ there; the current build is the installed one. Both run the same bag and the sam
    for ``rclpy_relay.py`` in the node's place: a bare rclpy relay of the same messages with no
    model, the floor that rclpy and DDS set under the node's CPU and latency.
 
-Writes ``benchmarks/RESULTS_lossless.md`` (dated, machine described) and prints it.
+Writes its section of ``benchmarks/RESULTS.md`` (dated, machine described) and the summary
+table of the README (between the ``bench_lossless`` markers), and prints both.
 
 Usage::
 
@@ -25,10 +26,8 @@ Usage::
 """
 
 import argparse
-import datetime
 import os
 from pathlib import Path
-import platform
 import subprocess
 import sys
 import tempfile
@@ -44,6 +43,7 @@ from vt_dynamics.testing.ros_env import isolated_ros_env, use_localhost_discover
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_dynamics_node  # noqa: E402, I100, I202 (the latency probe, reused)
+import results  # noqa: E402, I100 (benchmarks/results.py: where the figures are written)
 
 REPOSITORY = Path(__file__).resolve().parents[1]
 #: The bare rclpy relay: the rclpy/DDS floor under the node's traffic.
@@ -143,7 +143,6 @@ def main(argv=None):
     parser.add_argument('--length-km', type=float, default=10.0)
     parser.add_argument('--baseline', default=DEFAULT_BASELINE)
     parser.add_argument('--cpu-duration', type=float, default=20.0)
-    parser.add_argument('--out', default=str(REPOSITORY / 'benchmarks' / 'RESULTS_lossless.md'))
     args = parser.parse_args(argv)
     use_localhost_discovery()
     load_before = os.getloadavg()[0]
@@ -212,8 +211,13 @@ def main(argv=None):
                 monitor_cpu = float('nan')  # the same monitor, fed zeros: not a figure
             cpu_rows.append((label, node_cpu, monitor_cpu, latency))
             print(cpu_rows[-1], flush=True)
-    text = results_markdown(rows, cpu_rows, args, load_before)
-    Path(args.out).write_text(text, encoding='utf-8')
+    text = results.record('bench_lossless',
+                          'Lossless chain and real-time cost, against the pre-flow-control build',
+                          'python benchmarks/bench_lossless.py ' + ' '.join(argv or sys.argv[1:]),
+                          load_before, results_markdown(rows, cpu_rows, args))
+    summary = readme_summary(rows, cpu_rows)
+    results.write_block(results.README, 'bench_lossless', summary)
+    print(summary)
     print(text)
     return 0
 
@@ -241,14 +245,9 @@ def relay_launcher():
     return launch
 
 
-def results_markdown(rows, cpu_rows, args, load_before):
-    """Return the results page: date, machine, both tables."""
+def results_markdown(rows, cpu_rows, args):
+    """Return the results section: the chain table and the real-time table."""
     lines = [
-        '# Lossless chain: results (written by `benchmarks/bench_lossless.py`)',
-        '',
-        f'- date: {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC',
-        f'- machine: {os.cpu_count()} cores, {platform.machine()}, Python '
-        f'{platform.python_version()}, load average before the run {load_before:.2f}',
         f'- bag: ORE low, {args.length_km:g} km, 0.25 m spacing, 250 km/h; baseline = commit '
         f'`{args.baseline}` run from `git archive` in the same run',
         '',
@@ -285,3 +284,53 @@ def results_markdown(rows, cpu_rows, args, load_before):
 
 if __name__ == '__main__':
     sys.exit(main())
+
+
+def readme_summary(rows, cpu_rows):
+    """Return the README's summary table: baseline, current and the rclpy floor side by side."""
+    def row(build_prefix, scenario_prefix):
+        return next((r for r in rows if r['build'].startswith(build_prefix)
+                     and r['scenario'].startswith(scenario_prefix)), None)
+
+    def cpu(prefix):
+        return next(c for c in cpu_rows if c[0].startswith(prefix))
+
+    base4, cur4 = row('baseline', 'replay 4x'), row('current', 'replay 4x')
+    cur16 = row('current', 'replay 16x')
+    base12, cur12 = row('baseline', 'node alone'), row('current', 'node alone')
+    base, cur, floor = cpu('baseline'), cpu('current'), cpu('floor')
+
+    def latency(entry):
+        values = entry[3]
+        return (f"{values['latency_p50_ms']:.2f} / {values['latency_p99_ms']:.2f} / "
+                f"{values['latency_max_ms']:.1f} ms")
+
+    exact = 'equal to `process` bit for bit' if cur4['bit_exact'] else 'NOT equal to `process`'
+    lines = [
+        '| figure | baseline (timed, keep-last) | current (flow-controlled) | '
+        'rclpy floor (relay, no model) | target |',
+        '|---|---|---|---|---|',
+        f"| replay 4x + record: forces recorded per axle | {base4['recorded']}, loss not "
+        f"reported | {cur4['recorded']}, {cur4['record_lost']} lost, {exact} | | lossless at "
+        '>= 4x |',
+        f"| replay 4x + record: rate sustained end to end | - | {cur4['sustained']:.2f}x "
+        f"(replay paced {cur4['reached']:.2f}x) | | >= 4x |",
+        f"| replay 16x requested + record | - | {cur16['sustained']:.2f}x sustained (replay "
+        f"{cur16['reached']:.2f}x), {cur16['record_lost']} lost | | no loss at any rate, "
+        'rate said |',
+        f"| dynamics node alone, replay 12x | {base12['accepted']} accepted, "
+        f"{base12['sustained']:.2f}x sustained | {cur12['accepted']}, "
+        f"{cur12['sustained']:.2f}x sustained | | >= 12x |",
+        f'| real time: dynamics node CPU (monitor on the batch topic) | {base[1]:.1f} % of a '
+        f'core | {cur[1]:.1f} % | {floor[1]:.1f} % | < 15 % |',
+        f'| real time: force monitor CPU | {base[2]:.1f} % | {cur[2]:.1f} % | | < 20 % |',
+        '| real time: node CPU with a reader on all four per-axle topics | '
+        f"{base[3]['node_cpu_percent']:.1f} % | {cur[3]['node_cpu_percent']:.1f} % | "
+        f"{floor[3]['node_cpu_percent']:.1f} % | |",
+        f'| real time: latency input -> output p50 / p99 / max | {latency(base)} | '
+        f'{latency(cur)} | {latency(floor)} | p99 < 2 ms |',
+        '',
+        f'Written by `python benchmarks/bench_lossless.py` on {results.utc_stamp()}'
+        ' (every row and the machine: `benchmarks/RESULTS.md`).',
+    ]
+    return '\n'.join(lines)

@@ -12,6 +12,7 @@ Usage: python benchmarks/bench_stepping.py [--steps N] [--dlsim-steps N] [--json
 
 import argparse
 import json
+import sys
 import time
 
 import numpy as np
@@ -98,4 +99,7 @@ def main():
 
 
 if __name__ == '__main__':
-    main()
+    import results  # noqa: I100 (benchmarks/results.py, next to this script)
+    sys.exit(results.run_and_record(
+        'bench_stepping',
+        'Offline stepping: the block-lifted engine against scipy.signal.dlsim', main))

@@ -11,7 +11,6 @@ in the stream where a service call or parameter change lands is known exactly.
 
 from pathlib import Path
 import signal
-import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, WrenchStamped
@@ -19,15 +18,15 @@ import numpy as np
 import pytest
 from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
-import rclpy
-from rclpy.experimental import EventsExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
+from vt_dynamics import contract
 from vt_dynamics.model.engine import InputLimits, REJECTION_KINDS, StreamingEngine
 from vt_dynamics.model.irregularity import SpeedSchedule, synthesise_ore_profile
 from vt_dynamics.model.parameters import VehicleTrackParameters
 from vt_dynamics.nodes.ros_parameters import DEFAULT_DAMPING_RATIOS
+from vt_dynamics.ros.background import InProcessNode
 from vt_dynamics.testing.node_process import NodeProcess
 from vt_dynamics.testing.ros_env import isolated_ros_env
 
@@ -39,7 +38,7 @@ ERROR_TEST_DOMAIN_ID = 69
 ORIGIN_NS = 1_000_000_000_000
 PERIOD_NS = 1_000_000
 SPEED_MPS = 250.0 / 3.6
-AXLE_TOPICS = [f'/wheel_force/axle_{axle}' for axle in range(1, 5)]
+AXLE_TOPICS = list(contract.BAG_FORCE_TOPICS)
 #: Flow control: wait for the outputs once this many are outstanding per axle (or this many
 #: samples were sent), below the default depth of 1000 of every queue in between.
 CHUNK_OUTPUTS = 600
@@ -82,80 +81,58 @@ class Reference:
         return np.array(self.stamps, dtype=np.int64), np.array(self.forces).reshape(-1, 4)
 
 
-class Link:
+class Link(InProcessNode):
     """
     Probe side of a running node: input publisher, force collectors, service clients.
 
-    A local probe rather than :class:`vt_dynamics.testing.RosProbe`, which spins its executor
-    in a background thread: the EventsExecutor needed for kHz force streams holds the GIL
-    while it spins (rclpy 7.1.6), starving the test thread. This probe spins the executor in
-    the test's own thread, in :meth:`wait_until`.
+    Spun in the test's own thread (``spin_thread=False``), in :meth:`wait_until`: the
+    EventsExecutor needed for kHz force streams holds the GIL while it spins (rclpy 7.1.6),
+    and a background spin thread would starve the test thread.
     """
 
     def __init__(self, domain_id, node_name='dynamics_node'):
         self.node_name = node_name
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node('vt_test_link', context=self.context)
-        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-        self.publisher = self.node.create_publisher(PointStamped, '/track/irregularity', qos)
-        self.forces = [[] for _ in AXLE_TOPICS]
-        self.last_messages = [None] * 4
-        self.subscriptions = [
-            self.node.create_subscription(WrenchStamped, topic, self._collector(axle), qos)
-            for axle, topic in enumerate(AXLE_TOPICS)]
-        self.diagnostics = []
-        self.node.create_subscription(DiagnosticArray, '/diagnostics',
-                                      lambda m: self.diagnostics.append(m.status[0]), 100)
-        base = f'/{node_name}'
-        self.clients = {'reset': self.node.create_client(Trigger, f'{base}/reset'),
-                        'set': self.node.create_client(SetParameters,
-                                                       f'{base}/set_parameters'),
-                        'get': self.node.create_client(GetParameters,
-                                                       f'{base}/get_parameters')}
-        self.executor = EventsExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.message = PointStamped()
-        self.message.header.frame_id = 'track'
+        super().__init__(domain_id, 'vt_test_link', executor='events', spin_thread=False)
         assert self.wait_until(
             lambda: self.publisher.get_subscription_count() >= 1
             and all(s.get_publisher_count() >= 1 for s in self.subscriptions)
             and all(c.service_is_ready() for c in self.clients.values()),
             timeout_s=30.0), 'the node did not match the probe'
 
+    def create_entities(self, node):
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        self.publisher = node.create_publisher(PointStamped, contract.BAG_IRREGULARITY_TOPIC,
+                                               qos)
+        self.forces = [[] for _ in AXLE_TOPICS]
+        self.last_messages = [None] * 4
+        self.subscriptions = [
+            node.create_subscription(WrenchStamped, topic, self._collector(axle), qos)
+            for axle, topic in enumerate(AXLE_TOPICS)]
+        self.diagnostics = []
+        node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS_TOPIC,
+                                 lambda m: self.diagnostics.append(m.status[0]), 100)
+        base = f'/{self.node_name}'
+        self.clients = {'reset': node.create_client(Trigger, f'{base}/reset'),
+                        'set': node.create_client(SetParameters, f'{base}/set_parameters'),
+                        'get': node.create_client(GetParameters, f'{base}/get_parameters')}
+        self.message = PointStamped()
+        self.message.header.frame_id = contract.TRACK_FRAME
+
     def _collector(self, axle):
         forces = self.forces[axle]
 
         def on_message(message):
-            stamp = message.header.stamp
-            forces.append((stamp.sec * 1_000_000_000 + stamp.nanosec, message.wrench.force.z))
+            forces.append((contract.stamp_to_ns(message.header.stamp), message.wrench.force.z))
             self.last_messages[axle] = message
         return on_message
-
-    def close(self):
-        self.executor.shutdown(timeout_sec=2.0)
-        self.node.destroy_node()
-        self.context.try_shutdown()
-
-    def wait_until(self, predicate, timeout_s):
-        """Spin until ``predicate()`` holds; return whether it did within ``timeout_s``."""
-        deadline = time.monotonic() + timeout_s
-        while not predicate():
-            if time.monotonic() > deadline:
-                return False
-            self.executor.spin_once(timeout_sec=0.01)
-        return True
-
-    def spin_for(self, duration_s):
-        """Spin (process callbacks) for ``duration_s``."""
-        self.wait_until(lambda: False, duration_s)
 
     def counts(self):
         return [len(axle) for axle in self.forces]
 
     def send(self, stamp_ns, chainage_m, z_up_m):
         message = self.message
-        message.header.stamp.sec, message.header.stamp.nanosec = divmod(int(stamp_ns), 10**9)
+        message.header.stamp.sec, message.header.stamp.nanosec = contract.ns_to_sec_nanosec(
+            stamp_ns)
         message.point.x = float(chainage_m)
         message.point.z = float(z_up_m)
         self.publisher.publish(message)

@@ -23,12 +23,12 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 import numpy as np
 import pytest
-import rclpy
-from rclpy.experimental import EventsExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from vt_dynamics import contract
 from vt_dynamics.model.frequency import sigma_q
 from vt_dynamics.model.parameters import VehicleTrackParameters
+from vt_dynamics.ros.background import InProcessNode
 from vt_dynamics.testing.measure import count_loss
 
 pytestmark = pytest.mark.ros
@@ -46,55 +46,42 @@ MAX_SAMPLE_RATE_HZ = 2000.0
 QUEUE_DEPTH = 1000
 
 
-class ForceCollector:
+class ForceCollector(InProcessNode):
     """
     Subscribes the four force topics and /diagnostics; spun in the test's thread.
 
-    (Not :class:`vt_dynamics.testing.RosProbe`: its background thread cannot run the
-    EventsExecutor, which holds the GIL while spinning in rclpy 7.1.6.)
+    (``spin_thread=False``: a background thread cannot run the EventsExecutor, which holds
+    the GIL while spinning in rclpy 7.1.6.)
     """
 
     def __init__(self, domain_id):
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node('vt_e2e_probe', context=self.context)
+        super().__init__(domain_id, 'vt_e2e_probe', executor='events', spin_thread=False)
+
+    def create_entities(self, node):
         # Keep-all: the node waits for this collector rather than dropping forces for it.
         qos = QoSProfile(depth=QUEUE_DEPTH, history=HistoryPolicy.KEEP_ALL,
                          reliability=ReliabilityPolicy.RELIABLE)
         self.received = [[] for _ in range(4)]
         self.subscriptions = [
-            self.node.create_subscription(WrenchStamped, f'/wheel_force/axle_{axle + 1}',
-                                          self._on_force(axle), qos) for axle in range(4)]
+            node.create_subscription(WrenchStamped, topic, self._on_force(axle), qos)
+            for axle, topic in enumerate(contract.BAG_FORCE_TOPICS)]
         self.diagnostics = []
-        self.node.create_subscription(DiagnosticArray, '/diagnostics',
-                                      lambda m: self.diagnostics.append(m.status[0]), 100)
-        self.executor = EventsExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS_TOPIC,
+                                 lambda m: self.diagnostics.append(m.status[0]), 100)
 
     def _on_force(self, axle):
         received = self.received[axle]
 
         def on_message(message):
-            stamp = message.header.stamp
-            received.append((stamp.sec * 1_000_000_000 + stamp.nanosec,
+            received.append((contract.stamp_to_ns(message.header.stamp),
                              message.wrench.force.z))
         return on_message
 
     def spin_until(self, predicate, timeout_s):
-        deadline = time.monotonic() + timeout_s
-        while not predicate():
-            if time.monotonic() > deadline:
-                return False
-            self.executor.spin_once(timeout_sec=0.01)
-        return True
+        return self.wait_until(predicate, timeout_s)
 
     def diagnostics_value(self, key):
         return {kv.key: kv.value for kv in self.diagnostics[-1].values}[key]
-
-    def close(self):
-        self.executor.shutdown(timeout_sec=2.0)
-        self.node.destroy_node()
-        self.context.try_shutdown()
 
 
 @pytest.mark.parametrize('speed_kmh', [150.0, 250.0, 300.0])

@@ -213,3 +213,20 @@ def test_sigma_command_json_and_table():
     assert 'best primary damping for the worst axle' in stdout
     high = sigma_q(TABLE_1, 300.0 / 3.6, 'high')
     assert f'{high[3]:11.1f}' in stdout
+
+
+def test_validation_document_is_what_the_study_writes_now(tmp_path):
+    """docs/validation.md is generated, never edited: the full study rewrites it unchanged."""
+    repository = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    stored = os.path.join(repository, 'docs', 'validation.md')
+    written = tmp_path / 'validation.md'
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        assert main(['study', '--out', str(tmp_path / 'study'),
+                     '--validation', str(written)]) == 0
+    text = written.read_text(encoding='utf-8')
+    assert text.startswith('# The model against the paper')
+    assert '| Delta Q_4 at 250 km/h' in text and '## Trends the paper states' in text
+    with open(stored, encoding='utf-8') as stream:
+        expected = stream.read().replace('--validation docs/validation.md',
+                                         f'--validation {written}')
+    assert text == expected, 'docs/validation.md is stale: run `make validation`'

@@ -21,6 +21,7 @@ from vt_dynamics.io.bags import (bag_topics, BagError, iter_raw_messages, STORAG
                                  typestore)
 from vt_dynamics.io.recording import RecordingWriter
 # The one settle rule for "matched on our side, give the other side a moment".
+from vt_dynamics.ros.background import InProcessNode
 from vt_dynamics.ros.domain import MATCH_SETTLE_S
 
 #: Topics that ``record`` takes by default (each also with anything under it).
@@ -114,14 +115,6 @@ class _StopFlag:
         return False
 
 
-def _ros_context():
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-    context = rclpy.Context()
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    return context
-
-
 def _ns_to_time_msg(time_class, stamp_ns):
     sec, nanosec = contract.ns_to_sec_nanosec(stamp_ns)
     return time_class(sec=sec, nanosec=nanosec)
@@ -156,15 +149,15 @@ def run_replay(args):
     qos = stream_qos(args.qos_reliability, args.qos_depth,
                      'keep_all' if args.flow_control else 'keep_last', 'qos')
     reliability = qos.reliability
-    context = _ros_context()
-    node = None
+    ros = None
     counts = dict.fromkeys(selected, 0)
     # first/last: wall times of the start and of the last publish, for the summary line.
     progress = {'wall': time.monotonic(), 'count': 0, 'first': None, 'last': None,
                 'bag_span_ns': 0, 'retries': 0}
     try:
-        import rclpy
-        node = rclpy.create_node('vt_dynamics_replay', context=context)
+        # No executor: replay only publishes; the domain and discovery are the user's.
+        ros = InProcessNode(None, 'vt_dynamics_replay', executor=None, localhost=False)
+        node = ros.node
         publishers = {topic: node.create_publisher(message_class(topic_types[topic]), topic, qos)
                       for topic in selected}
         clock_publisher = (node.create_publisher(Clock, contract.CLOCK_TOPIC, qos)
@@ -185,9 +178,8 @@ def run_replay(args):
                 # Destroying a writer drops what its readers have not acknowledged yet.
                 _wait_for_acks(publishers, clock_publisher)
     finally:
-        if node is not None:
-            node.destroy_node()
-        context.try_shutdown()
+        if ros is not None:
+            ros.close()
     total = sum(counts.values())
     span_s = 0.0 if progress['last'] is None else progress['last'] - progress['first']
     bag_span_s = progress['bag_span_ns'] * 1e-9
@@ -409,13 +401,10 @@ def run_record(args):
             out.unlink()
     writer = RecordingWriter(out, storage=args.storage)
 
-    import rclpy
-
     patterns = list(args.topics) if args.topics else list(CONTRACT_TOPICS)
-    context = _ros_context()
-    node = rclpy.create_node('vt_dynamics_record', context=context)
     # No executor: the node serves no callbacks; the recorder takes its samples itself.
-    recorder = _Recorder(node, writer, patterns, args.qos_history, args.qos_depth)
+    ros = InProcessNode(None, 'vt_dynamics_record', executor=None, localhost=False)
+    recorder = _Recorder(ros.node, writer, patterns, args.qos_history, args.qos_depth)
     started = time.monotonic()
     reported_missing = False
     try:
@@ -443,8 +432,7 @@ def run_record(args):
         writer.set_custom_data(_loss_custom_data(lost))
         recorder.reader.destroy()
     finally:
-        node.destroy_node()
-        context.try_shutdown()
+        ros.close()
         writer.close()
     counts = writer.counts()
     total_lost = sum(lost.values())

@@ -26,7 +26,7 @@ import numpy as np
 from vt_dynamics import contract
 from vt_dynamics.cli.main import CliError
 from vt_dynamics.cli.report import atomic_write_bytes, write_force_report
-from vt_dynamics.ros.background import BackgroundNode, reliable_qos
+from vt_dynamics.ros.background import InProcessNode, reliable_qos
 
 DEFAULT_OUT_DIR = os.path.join('out', 'demo')
 FORCE_TOPICS = contract.BAG_FORCE_TOPICS
@@ -81,7 +81,7 @@ def _domain_id():
     return random.choice(list(domain_range())), 'isolated'
 
 
-class DemoListener(BackgroundNode):
+class DemoListener(InProcessNode):
     """An rclpy node in its own context recording forces, RMS and diagnostics."""
 
     def __init__(self, domain_id):

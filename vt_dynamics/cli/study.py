@@ -20,7 +20,8 @@ from vt_dynamics.model.frequency import (best_primary_damping, DEFAULT_FREQUENCY
                                          sigma_q)
 from vt_dynamics.model.modes import modal_analysis
 from vt_dynamics.model.ore import track_level
-from vt_dynamics.model.paper_comparison import at_bound, comparison_markdown
+from vt_dynamics.model.paper_comparison import (at_bound, comparison_markdown,
+                                                validation_markdown)
 from vt_dynamics.model.parameters import VehicleTrackParameters
 from vt_dynamics.model.study import (kmh_to_mps, PAPER_DAMPING_GRID, PAPER_VARIATIONS,
                                      run_study, STUDIED_AXLE)
@@ -56,6 +57,9 @@ def register(subparsers):
     _add_params_argument(study)
     study.add_argument('--quick', action='store_true',
                        help='coarse run for smoke tests: 10 damping values, fewer points')
+    study.add_argument('--validation', default=None, metavar='PATH',
+                       help='also write the validation report (conventions, paper vs this '
+                            'project, trends) to PATH, e.g. docs/validation.md')
     study.set_defaults(func=run_study_command)
 
     modes = subparsers.add_parser(
@@ -160,6 +164,13 @@ def run_study_command(args):
     print(f'wrote {len(names)} files to {out_dir}:')
     for name in names:
         print(f'  {os.path.join(out_dir, name)}')
+    if args.validation:
+        command = 'vt-dynamics study' + (' --quick' if args.quick else '') + (
+            f' --track {args.track}' if args.track != 'low' else '') + (
+            f' --params {args.params}' if args.params else '') + (
+            f' --validation {args.validation}')
+        atomic_write(args.validation, validation_markdown(result, command))
+        print(f'wrote {args.validation}')
     return 0
 
 

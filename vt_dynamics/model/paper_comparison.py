@@ -240,3 +240,44 @@ def trend_findings(result):
 # ---------------------------------------------------------------------------------------------
 # figures
 # ---------------------------------------------------------------------------------------------
+
+
+#: What docs/validation.md says before the generated comparison: the model's conventions and
+#: the corrections to the paper's printed equations (each proved by a test).
+VALIDATION_PREFACE = """\
+Conventions are the paper's: vertical displacements and the irregularity eta positive
+downwards inside the model, the dynamic force `dQ_j = k_H (z_wj - z_rj - eta_j)` per wheel
+(eq. 1), positive when the wheel load increases; axle 1 leads. Table 1 ships as
+`config/vehicle.yaml`.
+
+- The 16-DOF system is assembled element by element from the physical equations (2)-(8) with
+  the modal expansion (9)-(12), (30). The decoupled symmetric / anti-symmetric 8-DOF sets
+  (13)-(34) are written out independently; the printed equations have typos, corrected here
+  and proved by test (`test/test_model.py`): the two forms give the same eigenvalues and force
+  FRFs, while the literal printed equations do not (eigenvalues off by 9-15 %). Corrections:
+  the secondary vertical term of (16) and (24) carries 2k_zc, the rotational term of (25)
+  2k_thc, (23) carries a_c on the pitch coordinate, and the lambda labels of (32) are swapped
+  relative to (15)/(23).
+- Frequency domain (Section 3): force FRFs with the axle phases (41)-(42), the ORE PSD
+  (36)-(38) with both levels, sigma_Q (43) over 3-100 m on a log grid, the best primary
+  damping by a bounded scalar minimiser. The model is not tuned towards the paper: where a
+  number differs, the table says by how much and why.
+"""
+
+
+def validation_markdown(result, command):
+    """
+    Return docs/validation.md: the preface, the comparison table and the trends.
+
+    Parameters
+    ----------
+    result : StudyResult
+        A full study (:func:`vt_dynamics.model.study.run_study`).
+    command : str
+        The command that wrote it, quoted in the header so anyone can rerun it.
+
+    """
+    return (f'# The model against the paper (Mazilu et al., Section 4)\n\n'
+            f'Written by `{command}` (ORE {result.track} level, {result.n_points} '
+            f'integration points per sigma_Q); do not edit by hand.\n\n'
+            + VALIDATION_PREFACE + '\n#' + comparison_markdown(result).replace('\n# ', '\n## '))

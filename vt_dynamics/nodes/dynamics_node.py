@@ -1,58 +1,16 @@
 """
 The live dynamics node: irregularity samples in, per-axle dynamic wheel forces out.
 
-A thin rclpy adapter around :class:`vt_dynamics.model.engine.StreamingEngine`; every number it
-publishes comes from the engine, so the node, the bag processor and the tests agree.
-
-Topics
-------
-Subscribes ``track/irregularity`` (relative name), ``geometry_msgs/PointStamped``, one message
-per profile sample:
-
-- ``header.stamp``: when the leading wheelset passes the sample;
-- ``point.x``: chainage [m], increasing in the direction of travel;
-- ``point.z``: vertical irregularity [m], positive UP (REP 103: a positive value raises the
-  rail top; a dip is negative); ``header.frame_id`` ``'track'`` (informational).
-
-Publishes ``wheel_force/axle_1`` .. ``wheel_force/axle_4``, ``geometry_msgs/WrenchStamped``:
-
-- ``header.stamp`` = t0 + k dt, the engine's output grid (t0 = stamp of the first sample of the
-  synchronised segment, dt = 1 / ``rate_hz``); with ``publish_decimation`` N only every Nth
-  step is published, the stamps staying on the grid;
-- ``header.frame_id`` = ``axle_N``;
-- ``wrench.force.z`` = Delta Q_N per wheel [N], the paper's dynamic wheel/rail force (positive =
-  wheel load increase, i.e. more upward force of the rail on the wheel); all other fields 0.
-
-Publishes ``wheel_force/batch`` (``trajectory_msgs/JointTrajectory``): the published steps of
-one input sample for all four axles (README, dynamics_node). Per-axle topics without a
-matched reader are not published.
+Topics, parameters, diagnostics keys, QoS and the service: README, "The live nodes: API",
+``dynamics_node``; names from :mod:`vt_dynamics.contract`. This module is a thin rclpy adapter
+around :class:`vt_dynamics.model.engine.StreamingEngine`: every number it publishes comes from
+the engine fed sample by sample (its live path), so the node, ``vt-dynamics process`` and the
+tests agree bit for bit. Time follows the input stamps, never the wall clock.
 
 Input is taken in bulk with DDS sequence numbers (:mod:`vt_dynamics.nodes.streams`): samples
 lost in transport are counted (``input_lost``) and the engine re-synchronises after them.
-``input_history`` / ``output_history`` = ``keep_all`` make a hop lossless (back-pressure).
-
-Publishes ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``) every ``diagnostics_period_s``:
-one status ``'<node name>: input stream'`` (hardware_id ``vt_dynamics``): OK; WARN for
-rejected samples in the last period, waiting for coverage, or no input for more than 2 s; ERROR
-for a state fault in the last period. Keys: input_rate_hz, implied_speed_mps, lag_s, accepted,
-outputs, published_steps, synchronised, input_publishers (writers matched by the input
-subscription), output_subscribers (readers matched by the force publishers, the fewest over the
-four), one count per rejection kind, gap, state_faults.
-
-Service ``~/reset`` (``std_srvs/Trigger``): zero the state and forget the profile; the node
-waits again for the profile to cover the vehicle.
-
-Time follows the input stamps, never the wall clock. Nothing is published until the profile
-covers the whole vehicle (2a_c + 2a_b = 21.56 m with Table 1). QoS of input and outputs:
-reliable, keep-last; ``input_reliability`` / ``output_reliability`` (``reliable`` or
-``best_effort``) and ``input_depth`` / ``output_depth`` set them at start-up.
-
-Parameters: every Table 1 field of :class:`VehicleTrackParameters` except the two damping
-coefficients (read-only), the dynamic ``primary_damping_ratio`` / ``secondary_damping_ratio``
-(35) (a change rebuilds the model with continuous forces), ``rate_hz``, the input limits
-``max_irregularity_m``, ``max_speed_mps``, ``max_gap_m``, ``max_gap_s``,
-``publish_decimation``, the QoS parameters, ``diagnostics_period_s`` and the informational,
-read-only ``static_wheel_load_n`` (Q0 of the parameter set; Delta Q is relative to it).
+Outputs are pre-serialised CDR (:mod:`vt_dynamics.io.cdr`); per-axle topics without a matched
+reader are not published, the batch topic always is.
 """
 
 import math

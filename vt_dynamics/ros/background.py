@@ -1,8 +1,11 @@
 """
-An rclpy node in its own context and domain, spun in a background thread.
+An rclpy node in its own context and domain inside this process: :class:`InProcessNode`.
 
-Every in-process ROS participant of the package (the demo's listener, the test probe, the
-HIL probe) is one of these: context, node, executor, spin thread, wait helpers, close.
+Every in-process ROS participant of the package is one of these: context, node, executor,
+spinning (a background thread, or the caller's thread), wait helpers, close. The demo's
+listener, the test probe and the HIL probe spin in a background thread; the tests' kHz
+probes and the latency benchmark spin in their own thread (an EventsExecutor spinning in a
+background thread holds the GIL for long stretches in rclpy 7.1 and starves the caller).
 Several can live in one process, each in its own context and domain.
 """
 
@@ -48,9 +51,9 @@ def reliable_qos(depth=1000):
     return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
 
 
-class BackgroundNode:
+class InProcessNode:
     """
-    An rclpy node in its own context, spun by a background thread until :meth:`close`.
+    An rclpy node in its own context, spun until :meth:`close`.
 
     Entities that must exist before spinning starts are created in :meth:`create_entities`
     (a subclass hook, called between node creation and the first spin): creating an entity
@@ -60,28 +63,32 @@ class BackgroundNode:
 
     Parameters
     ----------
-    domain_id : int
-        ROS domain.
+    domain_id : int or None
+        ROS domain; None: ``ROS_DOMAIN_ID`` of the environment (the CLI's tools).
     name : str
         Node name.
-    executor : str
-        ``'events'`` (``rclpy.experimental.EventsExecutor``: cheapest, for kHz streams) or
+    executor : str or None
+        ``'events'`` (``rclpy.experimental.EventsExecutor``: cheapest, for kHz streams),
         ``'multithreaded'`` (entities can be added while spinning; service calls from
-        another thread).
+        another thread), or None: no executor, for a node that serves no callbacks (``record``
+        takes its samples itself, ``replay`` only publishes).
     localhost : bool
         Restrict discovery of this process to localhost (as
         :func:`vt_dynamics.ros.domain.isolated_ros_env` does for child processes).
+    spin_thread : bool
+        Spin in a background thread (True), or only inside :meth:`wait_until` /
+        :meth:`spin_for`, in the caller's thread (False).
 
     """
 
-    def __init__(self, domain_id, name, executor='events', localhost=True):
+    def __init__(self, domain_id, name, executor='events', localhost=True, spin_thread=True):
         import rclpy
         from rclpy.signals import SignalHandlerOptions
-        if executor not in ('events', 'multithreaded'):
-            raise ValueError(f'executor {executor!r} is not one of events, multithreaded')
+        if executor not in ('events', 'multithreaded', None):
+            raise ValueError(f'executor {executor!r} is not one of events, multithreaded, None')
         if localhost:
             use_localhost_discovery()
-        self.domain_id = int(domain_id)
+        self.domain_id = None if domain_id is None else int(domain_id)
         self.context = rclpy.Context()
         # No rclpy signal handlers: Ctrl-C stays a KeyboardInterrupt of the owning program.
         rclpy.init(context=self.context, domain_id=self.domain_id,
@@ -90,11 +97,14 @@ class BackgroundNode:
         try:
             self.node = rclpy.create_node(name, context=self.context)
             self.create_entities(self.node)
-            self.executor = self._make_executor(executor)
-            self.executor.add_node(self.node)
-            self._thread = threading.Thread(target=self._spin, name=f'{name}_spin',
-                                            daemon=True)
-            self._thread.start()
+            self.executor = None if executor is None else self._make_executor(executor)
+            if self.executor is not None:
+                self.executor.add_node(self.node)
+            self._thread = None
+            if spin_thread and self.executor is not None:
+                self._thread = threading.Thread(target=self._spin, name=f'{name}_spin',
+                                                daemon=True)
+                self._thread.start()
         except BaseException:
             self.context.try_shutdown()
             raise
@@ -122,13 +132,25 @@ class BackgroundNode:
                 raise
 
     def wait_until(self, predicate, timeout_s=10.0, period_s=0.02):
-        """Poll ``predicate()`` until true; return whether it became true in time."""
+        """
+        Poll ``predicate()`` until true; return whether it became true in time.
+
+        Without a spin thread the executor is spun meanwhile (10 ms at a time), so callbacks
+        run in the caller's thread; with one, the caller sleeps ``period_s`` between polls.
+        """
         deadline = time.monotonic() + timeout_s
         while not predicate():
             if time.monotonic() > deadline:
                 return False
-            time.sleep(period_s)
+            if self._thread is None and self.executor is not None:
+                self.executor.spin_once(timeout_sec=0.01)
+            else:
+                time.sleep(period_s)
         return True
+
+    def spin_for(self, duration_s):
+        """Let ``duration_s`` pass (spinning meanwhile when there is no spin thread)."""
+        self.wait_until(lambda: False, duration_s)
 
     def wait_for_matched(self, endpoint, count=1, timeout_s=10.0, settle_s=MATCH_SETTLE_S):
         """
@@ -153,9 +175,11 @@ class BackgroundNode:
         if self._closed:
             return
         self._closed = True
-        self._thread.join(timeout=5.0)
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
         try:
-            self.executor.shutdown(timeout_sec=2.0)
+            if self.executor is not None:
+                self.executor.shutdown(timeout_sec=2.0)
         finally:
             try:
                 self.node.destroy_node()

@@ -7,7 +7,7 @@ import time
 import numpy as np
 
 from vt_dynamics import contract
-from vt_dynamics.ros.background import BackgroundNode, message_class, reliable_qos
+from vt_dynamics.ros.background import InProcessNode, message_class, reliable_qos
 from vt_dynamics.testing.hil_inputs import FORCE_TOPICS, INPUT_TOPIC
 
 
@@ -49,12 +49,12 @@ class ForceRecorder:
                     np.array(self._receive, dtype=np.int64))
 
 
-class HilProbe(BackgroundNode):
+class HilProbe(InProcessNode):
     """
     The in-test node of a HIL run: input publisher, four force recorders, optional diagnostics.
 
     Every entity is created before its ``EventsExecutor`` starts spinning
-    (:meth:`create_entities`, see :class:`vt_dynamics.ros.background.BackgroundNode`).
+    (:meth:`create_entities`, see :class:`vt_dynamics.ros.background.InProcessNode`).
 
     Parameters
     ----------

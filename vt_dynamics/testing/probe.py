@@ -13,7 +13,7 @@ import numpy as np
 
 from vt_dynamics.contract import stamp_to_ns
 # message_class and reliable_qos are imported from here by kit users.
-from vt_dynamics.ros.background import BackgroundNode, message_class, reliable_qos  # noqa: F401
+from vt_dynamics.ros.background import InProcessNode, message_class, reliable_qos  # noqa: F401
 
 Sample = namedtuple('Sample', 'message stamp_ns receive_ns')
 Sample.__doc__ = """
@@ -90,7 +90,7 @@ class Collector:
             return True
 
 
-class RosProbe(BackgroundNode):
+class RosProbe(InProcessNode):
     """
     An rclpy node for tests, in its own context and domain, spun in a background thread.
 
