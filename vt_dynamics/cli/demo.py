@@ -140,8 +140,8 @@ class DemoListener(InProcessNode):
                    for subscription in self._force_subscriptions):
             return False
         stream = self.status('stream')
-        return stream is not None and stream[2].get('matched_topics', '0') != '0' \
-            and stream[2].get('matched_topics') == stream[2].get('subscribed_topics')
+        return stream is not None and stream[2].get(contract.MATCHED_TOPICS, '0') != '0' \
+            and stream[2].get(contract.MATCHED_TOPICS) == stream[2].get(contract.SUBSCRIBED_TOPICS)
 
     def status(self, suffix):
         """Return (level, message, values) of the latest status named '*: suffix', or None."""
@@ -208,12 +208,12 @@ def _draw(lines, previous_count, tty):
 
 def _loss(records):
     if len(records) < 2:
-        return {'received': len(records), 'missing': 0, 'duplicates': 0}
+        return {contract.RECEIVED: len(records), 'missing': 0, 'duplicates': 0}
     from vt_dynamics.analysis.measure import count_loss
     stamps = np.array([stamp for stamp, _ in records], dtype=np.int64)
     period = int(np.median(np.diff(stamps)))
     report = count_loss(stamps, int(stamps[0]), max(period, 1))
-    return {'received': report.received, 'missing': report.missing,
+    return {contract.RECEIVED: report.received, 'missing': report.missing,
             'duplicates': report.duplicates, 'period_ns': period}
 
 
@@ -328,16 +328,16 @@ def _write_outputs(listener, out_dir, speed_kmh, track, time_scale, domain_id, w
         rms = math.sqrt(float(np.mean(np.square(forces)))) if forces.size else math.nan
         axles.append({
             'axle': axle, 'samples': int(forces.size), 'rms_demo_n': rms,
-            'rms_window_n': listener.rms.get(axle, math.nan),
-            'rms_run_n': _float(values, 'rms_run_n'),
-            'predicted_sigma_n': _float(values, 'predicted_sigma_n'),
+            contract.RMS_WINDOW: listener.rms.get(axle, math.nan),
+            contract.RMS_RUN: _float(values, contract.RMS_RUN),
+            contract.PREDICTED_SIGMA: _float(values, contract.PREDICTED_SIGMA),
             'ratio': _float(values, 'ratio'),
             'max_abs_n': _float(values, 'max_abs_n'),
             'max_total_force_n': _float(values, 'max_total_force_n'),
             'best_primary_damping_ratio': _float(values, 'best_primary_damping_ratio'),
             'level': LEVEL_NAMES.get(level, str(level)), 'message': message,
             'loss': _loss(axle_records)})
-    sigma = [entry['predicted_sigma_n'] for entry in axles]
+    sigma = [entry[contract.PREDICTED_SIGMA] for entry in axles]
     sim_s, rtf = _progress(listener)
     title = (f'vt_dynamics live demo: {speed_kmh:g} km/h, ORE {track} track, '
              f'{sim_s:.1f} s simulated (time scale {time_scale:g})')

@@ -32,15 +32,7 @@ def build_parser():
     subparsers = parser.add_subparsers(dest='command', metavar='COMMAND')
     subparsers.required = True
     for module_name in SUBCOMMAND_MODULES:
-        try:
-            module = importlib.import_module(module_name)
-        except ModuleNotFoundError as exc:
-            # A subcommand module not written yet (or an optional dependency missing) must not
-            # take the other subcommands down with it.
-            if exc.name is not None and exc.name.startswith('vt_dynamics.cli'):
-                continue
-            raise
-        module.register(subparsers)
+        importlib.import_module(module_name).register(subparsers)
     return parser
 
 

@@ -33,6 +33,7 @@ import math
 
 import numpy as np
 
+from vt_dynamics import contract
 from vt_dynamics.contract import NANOSECONDS_PER_SECOND
 
 # The engine's parts, importable from here as before they had their own modules.
@@ -61,7 +62,7 @@ REJECTION_KINDS = (
 RESYNC_KINDS = ('gap',)
 #: Counted in samples, not events: input that never reached the engine (a transport loss
 #: reported by :meth:`StreamingEngine.mark_input_lost`); the next sample re-synchronises.
-INPUT_LOST = 'input_lost'
+INPUT_LOST = contract.INPUT_LOST
 
 
 @dataclass(frozen=True)

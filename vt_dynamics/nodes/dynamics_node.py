@@ -384,11 +384,11 @@ class DynamicsNode(Node):
                      / contract.NANOSECONDS_PER_SECOND)
         values = {
             'input_rate_hz': (engine.accepted_count - accepted_before) / elapsed_s,
-            'implied_speed_mps': engine.implied_speed_mps,
+            contract.IMPLIED_SPEED: engine.implied_speed_mps,
             'lag_s': lag_s,
-            'accepted': engine.accepted_count,
+            contract.ACCEPTED: engine.accepted_count,
             'outputs': engine.output_count,
-            'published_steps': self.published_steps,
+            contract.PUBLISHED_STEPS: self.published_steps,
             'synchronised': engine.synchronised,
             # DDS matches (not graph entries): who really receives, and from whom.
             'input_publishers': self._input.publisher_count(0),
@@ -396,13 +396,13 @@ class DynamicsNode(Node):
                                       for publisher in self._force_publishers),
         }
         values.update(counts)
-        values['input_loss_events'] = engine.input_loss_events
-        values['input_received'] = self._input.loss[0].received
-        values['input_missed_at_start'] = self._input.loss[0].missed_at_start
-        values['malformed_inputs'] = self.malformed_inputs
-        values['output_retries'] = self.output_retries
-        values['batch_messages'] = self.batch_messages
-        values['state_faults'] = self.state_faults
+        values[contract.INPUT_LOSS_EVENTS] = engine.input_loss_events
+        values[contract.INPUT_RECEIVED] = self._input.loss[0].received
+        values[contract.INPUT_MISSED_AT_START] = self._input.loss[0].missed_at_start
+        values[contract.MALFORMED_INPUTS] = self.malformed_inputs
+        values[contract.OUTPUT_RETRIES] = self.output_retries
+        values[contract.BATCH_MESSAGES] = self.batch_messages
+        values[contract.STATE_FAULTS] = self.state_faults
         status.values = [KeyValue(key=key, value=str(value)) for key, value in values.items()]
         return status
 

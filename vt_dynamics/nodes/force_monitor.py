@@ -247,7 +247,7 @@ class ForceMonitor(Node):
             if not status.name.endswith(INPUT_STREAM_SUFFIX):
                 continue
             for pair in status.values:
-                if pair.key == 'implied_speed_mps':
+                if pair.key == contract.IMPLIED_SPEED:
                     try:
                         speed = float(pair.value)
                     except ValueError:
@@ -362,9 +362,9 @@ class ForceMonitor(Node):
             if level == OK:
                 message = 'within limits'
         values = {
-            'rms_window_n': rms_window,
-            'rms_run_n': rms_run,
-            'predicted_sigma_n': predicted,
+            contract.RMS_WINDOW: rms_window,
+            contract.RMS_RUN: rms_run,
+            contract.PREDICTED_SIGMA: predicted,
             'ratio': rms_run / predicted if predicted > 0.0 else math.nan,
             'ratio_window': rms_window / predicted if predicted > 0.0 else math.nan,
             'max_abs_n': tracker.run.peak_abs if tracker.run.count else math.nan,
@@ -373,15 +373,15 @@ class ForceMonitor(Node):
             'window_max_total_force_n': q0 + window_max_dq,
             'static_wheel_load_n': q0,
             'samples': tracker.run.count,
-            'received': tracker.received,
+            contract.RECEIVED: tracker.received,
             'gaps': tracker.gaps,
             'lost_samples': tracker.lost_samples,
             'restarts': tracker.restarts,
             'spectra': self._spectra_published[index],
             'best_primary_damping_ratio': best_ratio,
             'speed_mps': speed_mps,
-            'input_lost': self.input_lost(index),
-            'input_missed_at_start': self._loss_of(index).missed_at_start,
+            contract.INPUT_LOST: self.input_lost(index),
+            contract.INPUT_MISSED_AT_START: self._loss_of(index).missed_at_start,
             'matched_publishers': self._forces.publisher_count(
                 0 if self._batch_input else index),
         }
@@ -428,13 +428,13 @@ class ForceMonitor(Node):
         values = {
             'rate_hz': rate_hz,
             'period_s': periods[0] if periods else math.nan,
-            'received': received,
+            contract.RECEIVED: received,
             'gaps': gaps,
             'lost_samples': lost,
-            'input_lost': input_lost,
+            contract.INPUT_LOST: input_lost,
             'input_messages': sum(loss.received for loss in self._forces.loss),
             'input_topics': ','.join(self._forces.topics),
-            'malformed_inputs': self.malformed_inputs,
+            contract.MALFORMED_INPUTS: self.malformed_inputs,
             'period_changes': max(tracker.period_changes for tracker in trackers),
             'repeats': sum(tracker.repeats for tracker in trackers),
             'restarts': restarts,
@@ -443,9 +443,9 @@ class ForceMonitor(Node):
             'silent_s': silent_s,
             'speed_mps': speed_mps,
             'speed_source': speed_source,
-            'matched_topics': matched_topics,
+            contract.MATCHED_TOPICS: matched_topics,
             # How many force topics this monitor subscribes (1 in batch mode, else 4).
-            'subscribed_topics': n_topics,
+            contract.SUBSCRIBED_TOPICS: n_topics,
         }
         if self.prediction_error:
             values['prediction_error'] = self.prediction_error

@@ -150,12 +150,12 @@ def run_chain(probe, ros_env, bag, out_bag, rate, flow_control, log_dir, node_pa
 
         def settled():
             values = latest_status_values(diagnostics.messages(), NODE_STATUS) or {}
-            steps = int(values.get('published_steps', -1))
+            steps = int(values.get(contract.PUBLISHED_STEPS, -1))
             if n_input is None:
                 return False
-            done = int(values.get('input_received', values.get('accepted', -1))) \
-                + int(values.get('input_lost', 0)) \
-                + int(values.get('input_missed_at_start', 0)) >= n_input
+            done = int(values.get(contract.INPUT_RECEIVED, values.get(contract.ACCEPTED, -1))) \
+                + int(values.get(contract.INPUT_LOST, 0)) \
+                + int(values.get(contract.INPUT_MISSED_AT_START, 0)) >= n_input
             if not record:
                 return done
             # ... and every force it published recorded.
@@ -170,12 +170,13 @@ def run_chain(probe, ros_env, bag, out_bag, rate, flow_control, log_dir, node_pa
             stream = latest_status_values(diagnostics.messages(), 'force_monitor: stream') or {}
             if 'batch' in stream.get('input_topics', ''):
                 node = latest_status_values(diagnostics.messages(), NODE_STATUS) or {}
-                return int(stream.get('input_messages', -1)) + int(stream.get('input_lost', 0)) \
-                    == int(node.get('batch_messages', -2))
+                taken = int(stream.get('input_messages', -1))
+                return taken + int(stream.get(contract.INPUT_LOST, 0)) == int(
+                    node.get(contract.BATCH_MESSAGES, -2))
             axles = [latest_status_values(diagnostics.messages(), f'force_monitor: axle {axle}')
                      or {} for axle in range(1, 5)]
-            return all(int(values.get('received', -1)) + int(values.get('input_lost', 0))
-                       == steps for values in axles)
+            return all(int(values.get(contract.RECEIVED, -1))
+                       + int(values.get(contract.INPUT_LOST, 0)) == steps for values in axles)
 
         started = time.monotonic()
         replay = start('vt-dynamics', *replay_args)
@@ -210,7 +211,7 @@ def run_chain(probe, ros_env, bag, out_bag, rate, flow_control, log_dir, node_pa
             run.record_lost = parse_record_lost(run.record_log)
         run.recorded_counts = _recorded_counts(out_bag)
         run.chain_wall_s = chain_wall_s
-        run.published_steps = int(node_values.get('published_steps', 0))
+        run.published_steps = int(node_values.get(contract.PUBLISHED_STEPS, 0))
         if monitor_params is not None:
             run.monitor_values = [latest_status_values(
                 diagnostics.messages(), f'force_monitor: axle {axle}') for axle in range(1, 5)]

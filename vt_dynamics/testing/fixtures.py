@@ -8,7 +8,7 @@ Load them with ``pytest_plugins = ['vt_dynamics.testing.fixtures']`` in a ``conf
   discovery.
 * ``ros_probe``: a :class:`~vt_dynamics.testing.probe.RosProbe` on that domain, closed after
   the test.
-* ``start_node`` (alias ``node_factory``): ``start_node(executable, args=(), **kwargs)``
+* ``start_node``: ``start_node(executable, args=(), **kwargs)``
   starts a :class:`~vt_dynamics.testing.node_process.NodeProcess` on that domain, logging to
   ``tmp_path/<executable>-<n>.log``; every node is stopped after the test and anything still
   running is killed at session end.
@@ -58,9 +58,3 @@ def start_node(ros_env, tmp_path):
     yield start
     for node in started:
         node.stop()
-
-
-@pytest.fixture
-def node_factory(start_node):
-    """Alias of ``start_node``."""
-    return start_node

@@ -202,8 +202,8 @@ class HilRun:
 
     def _monitor_matched(self):
         values = latest_status_values(self.diagnostics.messages(), 'force_monitor: stream')
-        return values is not None and values.get('matched_topics', '0') != '0' \
-            and values.get('matched_topics') == values.get('subscribed_topics')
+        return values is not None and values.get(contract.MATCHED_TOPICS, '0') != '0' \
+            and values.get(contract.MATCHED_TOPICS) == values.get(contract.SUBSCRIBED_TOPICS)
 
     def handshake(self, timeout_s=None):
         """
