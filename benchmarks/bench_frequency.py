@@ -14,7 +14,6 @@ import argparse
 import json
 import os
 import sys
-import tempfile
 import time
 
 # Both paths single-threaded, set before numpy loads: a threaded BLAS on these small products
@@ -22,6 +21,7 @@ import time
 os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 
 import numpy as np  # noqa: E402 - after the thread setting
+from vt_dynamics.files import atomic_write  # noqa: E402
 from vt_dynamics.model.frequency import (DEFAULT_FREQUENCY_POINTS, sigma_q_direct,  # noqa: E402
                                          sigma_q_sweep)
 from vt_dynamics.model.parameters import VehicleTrackParameters  # noqa: E402
@@ -99,11 +99,7 @@ def main(argv=None):
     print(f'speed-up: {result["speedup"]:.0f}x (target >= 50x); max relative difference '
           f'{result["max_relative_difference"]:.1e} (must be < 1e-8)')
     if args.json:
-        directory = os.path.dirname(os.path.abspath(args.json))
-        handle, temp_path = tempfile.mkstemp(prefix='.bench-', suffix='.json', dir=directory)
-        with os.fdopen(handle, 'w', encoding='utf-8') as stream:
-            json.dump(result, stream, indent=2)
-        os.replace(temp_path, args.json)
+        atomic_write(args.json, json.dumps(result, indent=2))
         print(f'wrote {args.json}')
     return 0 if result['agree_to_1e-8'] else 1
 

@@ -213,7 +213,8 @@ def main(argv=None):
             print(cpu_rows[-1], flush=True)
     text = results.record('bench_lossless',
                           'Lossless chain and real-time cost, against the pre-flow-control build',
-                          'python benchmarks/bench_lossless.py ' + ' '.join(argv or sys.argv[1:]),
+                          ' '.join(['python', 'benchmarks/bench_lossless.py']
+                                   + list(argv or sys.argv[1:])),
                           load_before, results_markdown(rows, cpu_rows, args))
     summary = readme_summary(rows, cpu_rows)
     results.write_block(results.README, 'bench_lossless', summary)
@@ -282,10 +283,6 @@ def results_markdown(rows, cpu_rows, args):
     return '\n'.join(lines) + '\n'
 
 
-if __name__ == '__main__':
-    sys.exit(main())
-
-
 def readme_summary(rows, cpu_rows):
     """Return the README's summary table: baseline, current and the rclpy floor side by side."""
     def row(build_prefix, scenario_prefix):
@@ -334,3 +331,7 @@ def readme_summary(rows, cpu_rows):
         ' (every row and the machine: `benchmarks/RESULTS.md`).',
     ]
     return '\n'.join(lines)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

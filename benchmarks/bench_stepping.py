@@ -12,14 +12,19 @@ Usage: python benchmarks/bench_stepping.py [--steps N] [--dlsim-steps N] [--json
 
 import argparse
 import json
+import os
 import sys
 import time
 
-import numpy as np
-from scipy.signal import dlsim
+# Both paths single-threaded, as the package sets it when imported first, before numpy loads:
+# with numpy first, OpenBLAS starts one thread per core, which slows the engine's small block
+# products by half on 2 cores (measured) and would make the ratio depend on import order.
+os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
+import numpy as np  # noqa: E402 - after the thread setting
+from scipy.signal import dlsim  # noqa: E402
 
-from vt_dynamics.model.engine import DiscreteForceModel
-from vt_dynamics.model.parameters import VehicleTrackParameters
+from vt_dynamics.model.engine import DiscreteForceModel  # noqa: E402
+from vt_dynamics.model.parameters import VehicleTrackParameters  # noqa: E402
 
 
 def best_of(repeats, function):

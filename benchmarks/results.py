@@ -14,6 +14,8 @@ from pathlib import Path
 import platform
 import re
 
+from vt_dynamics.files import atomic_write
+
 REPOSITORY = Path(__file__).resolve().parents[1]
 RESULTS = REPOSITORY / 'benchmarks' / 'RESULTS.md'
 README = REPOSITORY / 'README.md'
@@ -45,9 +47,7 @@ def write_block(path, name, text):
         updated = pattern.sub(lambda _: block, current)
     else:
         updated = current.rstrip() + '\n\n' + block + '\n'
-    partial = path.with_name(f'.{path.name}.partial')
-    partial.write_text(updated, encoding='utf-8')
-    partial.replace(path)
+    atomic_write(path, updated)
 
 
 def record(name, title, command, load_before, body):
