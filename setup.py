@@ -28,6 +28,9 @@ setup(
         # bags.py writes metadata.yaml with it directly (rosbags itself depends on it).
         'ruamel.yaml',
         'matplotlib>=3.7',
+        # CPU time and memory of the node processes (vt_dynamics.ros.processes, the demo's
+        # table, the HIL kit): portable and exact, where reading /proc is Linux-only.
+        'psutil',
     ],
     extras_require={
         # rclpy and the message packages come from a ROS 2 Jazzy install under colcon; in a
@@ -38,7 +41,7 @@ setup(
             'ros-jazzy-ament-index-python',
         ],
         # The HIL test kit (vt_dynamics.testing) for users' own test suites.
-        'testing': ['pytest>=7', 'psutil'],
+        'testing': ['pytest>=7'],
         'test': [
             'pytest>=7',
             'ros-jazzy-ament-flake8',

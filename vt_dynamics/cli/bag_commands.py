@@ -384,6 +384,7 @@ class _Recorder:
 
 def run_record(args):
     """Record topics into a bag until interrupted or ``--duration``; returns the exit code."""
+    import rclpy  # noqa: F401 - first: a missing ROS stops before any file is touched
     from pathlib import Path
     out = Path(args.out)
     if args.duration is not None and not args.duration > 0:

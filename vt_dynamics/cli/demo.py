@@ -219,6 +219,7 @@ def _loss(records):
 
 def run_demo(args):
     """Run the demo; returns 0 (130 after Ctrl-C / SIGTERM)."""
+    import rclpy  # noqa: F401 - first: a missing ROS stops before any process or file
     duration_s = _positive('--duration', args.duration)
     speed_kmh = _positive('--speed-kmh', args.speed_kmh, MAX_SPEED_KMH)
     time_scale = _positive('--time-scale', args.time_scale, 100.0)

@@ -11,6 +11,14 @@ import argparse
 import importlib
 import sys
 
+#: Optional dependencies by top-level module: the extra that installs them.
+OPTIONAL_MODULE_EXTRAS = {
+    'rclpy': 'ros', 'rcl_interfaces': 'ros', 'builtin_interfaces': 'ros', 'std_msgs': 'ros',
+    'std_srvs': 'ros', 'geometry_msgs': 'ros', 'diagnostic_msgs': 'ros',
+    'trajectory_msgs': 'ros', 'rosgraph_msgs': 'ros', 'ament_index_python': 'ros',
+    'pytest': 'testing',
+}
+
 #: Subcommand modules, in the order ``--help`` lists them.
 SUBCOMMAND_MODULES = (
     'vt_dynamics.cli.study',
@@ -47,6 +55,15 @@ def main(argv=None):
     except KeyboardInterrupt:
         print('interrupted', file=sys.stderr)
         return 130
+    except ModuleNotFoundError as exc:
+        top = (exc.name or '').split('.')[0]
+        extra = OPTIONAL_MODULE_EXTRAS.get(top)
+        if extra is None:
+            raise
+        hint = (" or source a ROS 2 Jazzy install" if extra == 'ros' else '')
+        print(f"error: this command needs {top}, which is not installed: pip install "
+              f"'vt_dynamics[{extra}]'{hint}", file=sys.stderr)
+        return 1
     except (CliError, ValueError, OSError) as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 1
