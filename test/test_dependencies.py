@@ -151,6 +151,6 @@ def test_cli_without_ros_says_which_extra_in_one_line(tmp_path, command):
                             text=True, timeout=120)
     assert result.returncode == 1, result.stderr
     assert result.stderr.strip().splitlines() == [
-        "error: this command needs rclpy, which is not installed: pip install "
+        'error: this command needs rclpy, which is not installed: pip install '
         "'vt_dynamics[ros]' or source a ROS 2 Jazzy install"], result.stderr
     assert list(tmp_path.iterdir()) == []

@@ -60,8 +60,8 @@ def main(argv=None):
         extra = OPTIONAL_MODULE_EXTRAS.get(top)
         if extra is None:
             raise
-        hint = (" or source a ROS 2 Jazzy install" if extra == 'ros' else '')
-        print(f"error: this command needs {top}, which is not installed: pip install "
+        hint = ' or source a ROS 2 Jazzy install' if extra == 'ros' else ''
+        print(f'error: this command needs {top}, which is not installed: pip install '
               f"'vt_dynamics[{extra}]'{hint}", file=sys.stderr)
         return 1
     except (CliError, ValueError, OSError) as exc:
