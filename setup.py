@@ -24,7 +24,9 @@ setup(
         'numpy>=1.24',
         'scipy>=1.10',
         'pyyaml>=6',
-        'rosbags>=0.10',
+        # io/recording.py drives rosbags' writer internals (storage chunk, footer, counters)
+        # to keep a recording readable at every flush: the range test_bag_readers checks.
+        'rosbags>=0.11.9,<0.12',
         # bags.py writes metadata.yaml with it directly (rosbags itself depends on it).
         'ruamel.yaml',
         'matplotlib>=3.7',
@@ -53,6 +55,8 @@ setup(
             'flake8-comprehensions',
             'pydocstyle>=6',
             'psutil',
+            # An independent MCAP reader (with CRC checks) for the bag tests.
+            'mcap>=1.2',
             'colcon-common-extensions',
             'ros-jazzy-ament-package',
         ],

@@ -59,6 +59,9 @@ BAG_BATCH_TOPIC = absolute(BATCH_TOPIC)
 #: What ``record`` records by default: the model's input, its forces and the diagnostics.
 RECORDED_TOPICS = (BAG_IRREGULARITY_TOPIC,) + BAG_FORCE_TOPICS + (DIAGNOSTICS_TOPIC,)
 
+#: The ROS distribution the bags declare (``ros_distro`` of ``metadata.yaml``).
+ROS_DISTRO = 'jazzy'
+
 # --- Message types ------------------------------------------------------------------------
 IRREGULARITY_TYPE = 'geometry_msgs/msg/PointStamped'
 FORCE_TYPE = 'geometry_msgs/msg/WrenchStamped'

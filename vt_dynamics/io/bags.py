@@ -19,6 +19,7 @@ one-line message; rosbags' own exceptions are translated.
 
 import os
 from pathlib import Path
+import re
 import shutil
 import tempfile
 
@@ -29,6 +30,7 @@ from rosbags.typesys import get_typestore, Stores
 
 from vt_dynamics import contract
 from vt_dynamics.contract import FORCE_TYPE, IRREGULARITY_TYPE  # noqa: F401 (re-exported)
+from vt_dynamics.files import atomic_write
 
 IRREGULARITY_TOPIC = contract.BAG_IRREGULARITY_TOPIC
 FORCE_TOPICS = contract.BAG_FORCE_TOPICS
@@ -152,6 +154,7 @@ class BagWriter:
                 return False
             writer.close()
             built = self._tmp_dir / self.path.name
+            declare_ros_distro(built / 'metadata.yaml')
             if self.path.exists():
                 # Keep the old bag until the new one is in place, so a failure here loses
                 # neither.
@@ -163,6 +166,21 @@ class BagWriter:
             return False
         finally:
             shutil.rmtree(self._tmp_dir, ignore_errors=True)
+
+
+def declare_ros_distro(metadata_path):
+    """
+    Set ``ros_distro`` of a bag's ``metadata.yaml`` to the distribution the bag is for.
+
+    rosbags writes its own name there; ``ros2 bag`` and other readers take the field as the
+    ROS distribution whose message definitions the bag holds: Jazzy's.
+    """
+    text = Path(metadata_path).read_text(encoding='utf-8')
+    updated, count = re.subn(r'^(\s*ros_distro:).*$', rf'\1 {contract.ROS_DISTRO}', text,
+                             count=1, flags=re.M)
+    if count != 1:
+        raise BagError(f'{metadata_path}: no ros_distro field to set')
+    atomic_write(metadata_path, updated)
 
 
 def _as_1d(name, values, dtype, length=None):

@@ -14,9 +14,10 @@ from rosbags.rosbag2 import Writer
 from rosbags.rosbag2.metadata import dump_qos_v9
 from ruamel.yaml import YAML
 
+from vt_dynamics import contract
 from vt_dynamics.files import atomic_write
 from vt_dynamics.io.bags import _check_output_path, _storage_plugin, BAG_VERSION, BagError
-from vt_dynamics.io.bags import _one_line, typestore
+from vt_dynamics.io.bags import _one_line, declare_ros_distro, typestore
 
 #: rosbags' mcap writer closes a chunk by itself above 1 MiB; the recording writer closes it
 #: (and writes a footer) a little before, so that the file never lacks a footer between flushes.
@@ -146,7 +147,7 @@ class RecordingWriter:
                        'duration': {'nanoseconds': duration},
                        'message_count': count}],
             'custom_data': writer.custom_data or None,
-            'ros_distro': 'rosbags',
+            'ros_distro': contract.ROS_DISTRO,
         }}
         stream = io.StringIO()
         yaml = YAML(typ='safe')
@@ -162,4 +163,6 @@ class RecordingWriter:
     def close(self):
         """Finish the bag (mcap summary / sqlite3 commit and final ``metadata.yaml``)."""
         if self._writer.storage is not None:
+            # rosbags writes the final metadata.yaml itself, with its own name as the distro.
             self._writer.close()
+            declare_ros_distro(self.path / 'metadata.yaml')
