@@ -23,7 +23,7 @@ demo: $(STAMP)
 	$(BIN)/vt-dynamics demo $(ARGS)
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q test $(ARGS)
+	$(BIN)/python -m pytest -q --durations=15 test $(ARGS)
 
 # The suite with one core kept busy by a busy loop, as on a shared CI machine.
 test-busy: $(STAMP)
