@@ -114,8 +114,12 @@ def test_welch_and_rms_through_the_node(start_node, ros_probe):
     assert frequency[np.argmax(tone_psd)] == pytest.approx(tone_hz)
     assert band_power(frequency, tone_psd, (tone_hz - 2.0, tone_hz + 2.0)) == pytest.approx(
         amplitude_n ** 2 / 2.0, rel=0.02)
-    latest = rms.messages()[-1]
-    assert latest.header.stamp.sec * NS + latest.header.stamp.nanosec == stamps[-1]
+    # The RMS is published at 1 Hz on its own timer: under load the message that covers the
+    # last sample can come after the spectra, so wait for it rather than take the latest.
+    assert ros_probe.wait_until(lambda: int(stamps[-1]) in set(rms.stamps_ns().tolist()),
+                                timeout_s=15), rms.stamps_ns()[-3:]
+    latest = next(m for m in reversed(rms.messages())
+                  if m.header.stamp.sec * NS + m.header.stamp.nanosec == stamps[-1])
     window = int(5.0 * rate_hz)
     assert latest.wrench.force.z == pytest.approx(
         math.sqrt(np.mean(noise[-window:] ** 2)), rel=1e-9)
