@@ -49,7 +49,7 @@ def test_lifted_stepping_equals_straightforward_loop():
     rng = np.random.default_rng(0)
     u = rng.standard_normal((5000, 4)) * 1e-3
     x0 = rng.standard_normal(model.n_states) * 1e-4
-    model._x = x0.copy()
+    model.start_from_state(x0)
     expected, x_end = reference_loop(model.discrete, x0, u)
     got = np.concatenate([model.run(u[:1234]), model.run(u[1234:1235]), model.run(u[1235:])])
     assert np.max(np.abs(got - expected)) <= 1e-9 * np.max(np.abs(expected))
@@ -97,11 +97,12 @@ def test_streaming_spline_matches_global_cubic_spline():
     spline = CubicSpline(chainage, z)
     error = np.max(np.abs(window.interpolate(query) - spline(query)))
     assert error < 2e-3 * np.max(np.abs(z))
-    # Through every sample, and the live (scalar) and batch (vectorised) paths agree.
+    # Through every sample, and a value is the same asked alone or in a long array.
     assert np.allclose(window.interpolate(chainage[:usable]), z[:usable], rtol=0, atol=1e-15)
     few = query[:40].reshape(10, 4)
-    assert np.allclose(window.interpolate(few), window.interpolate(np.tile(query, 1))[:40]
-                       .reshape(10, 4), rtol=0, atol=1e-16)
+    assert np.array_equal(window.interpolate(few),
+                          window.interpolate(np.tile(query, 1))[:40].reshape(10, 4))
+    assert np.array_equal(window.interpolate(query[7:8]), window.interpolate(query)[7:8])
 
 
 def test_batch_and_one_by_one_give_the_same_forces_and_stamps():
@@ -109,7 +110,43 @@ def test_batch_and_one_by_one_give_the_same_forces_and_stamps():
     batch = StreamingEngine(PARAMS).push(stamps, chainage, z)
     one_stamps, one_forces, _ = push_one_by_one(StreamingEngine(PARAMS), stamps, chainage, z)
     assert np.array_equal(batch.stamps_ns, one_stamps)
-    assert np.max(np.abs(batch.forces_n - one_forces)) <= 1e-9 * np.max(np.abs(one_forces))
+    assert np.array_equal(batch.forces_n, one_forces)  # one path: the same bits
+
+
+@pytest.mark.parametrize('substeps', [1, 5])
+def test_any_grouping_of_the_input_gives_the_same_bits(substeps):
+    """Random chunk sizes, one by one and all at once: identical outputs, with a gap inside."""
+    stamps, chainage, z = uniform_run(length_m=1500.0, seed=11)
+    stamps = stamps.copy()
+    stamps[2500:] += 3_000_000_000  # a pause: re-synchronisation mid-run
+    whole = StreamingEngine(PARAMS, substeps=substeps).push(stamps, chainage, z)
+    engine = StreamingEngine(PARAMS, substeps=substeps)
+    rng = np.random.default_rng(substeps)
+    parts, start = [], 0
+    while start < stamps.size:
+        stop = min(stamps.size, start + int(rng.choice([1, 2, 3, 7, 40, 333, 2000])))
+        parts.append(engine.push(stamps[start:stop], chainage[start:stop], z[start:stop]))
+        start = stop
+    assert np.array_equal(np.concatenate([p.stamps_ns for p in parts]), whole.stamps_ns)
+    assert np.array_equal(np.concatenate([p.forces_n for p in parts]), whole.forces_n)
+    assert np.array_equal(np.concatenate([p.accelerations_up_mps2 for p in parts]),
+                          whole.accelerations_up_mps2)
+
+
+def test_a_parameter_change_gives_the_same_bits_live_and_in_bulk():
+    stamps, chainage, z = uniform_run(length_m=800.0, seed=5)
+    split = 1500
+    softer = PARAMS.with_damping_ratios(primary=0.08)
+    bulk = StreamingEngine(PARAMS)
+    first = bulk.push(stamps[:split], chainage[:split], z[:split])
+    bulk.set_parameters(softer)
+    second = bulk.push(stamps[split:], chainage[split:], z[split:])
+    live = StreamingEngine(PARAMS)
+    live_first = push_samples_live(live, stamps[:split], chainage[:split], z[:split])
+    live.set_parameters(softer)
+    live_second = push_samples_live(live, stamps[split:], chainage[split:], z[split:])
+    assert np.array_equal(np.concatenate([first.forces_n, second.forces_n]),
+                          np.concatenate([live_first[1], live_second[1]]))
 
 
 def push_samples_live(engine, stamps, chainage, z):
@@ -133,7 +170,7 @@ def test_live_push_sample_equals_batch_push_including_bad_samples_and_gaps():
     assert [kind for kind, _, _ in live_events] == [kind for kind, _, _ in batch.events] == [
         'non_finite', 'implausible_irregularity', 'gap', 'chainage_repeated']
     assert np.array_equal(live_stamps, batch.stamps_ns)
-    assert np.max(np.abs(live_forces - batch.forces_n)) <= 1e-9 * np.max(np.abs(live_forces))
+    assert np.array_equal(live_forces, batch.forces_n)
     assert live.accepted_count == stamps.size - 3
 
 
@@ -151,7 +188,7 @@ def test_live_and_batch_accelerations_are_equal_including_a_gap():
     live = push_samples_live_accelerations(StreamingEngine(PARAMS), stamps, chainage, z)
     assert batch.accelerations_up_mps2.shape == (batch.stamps_ns.size, 3) == live.shape
     assert np.max(np.abs(live)) > 0.05  # m/s^2: a real signal, not zeros
-    assert np.max(np.abs(live - batch.accelerations_up_mps2)) <= 1e-9 * np.max(np.abs(live))
+    assert np.array_equal(live, batch.accelerations_up_mps2)
     # The events-only outputs carry empty (0, 3) arrays.
     assert StreamingEngine(PARAMS).push_sample(0, 0.0, 0.0).accelerations_up_mps2.shape == (0, 3)
 

@@ -47,9 +47,9 @@ def test_live_path_forces_as_stored():
     np.testing.assert_allclose(forces, STORED['live_forces_n'], rtol=0, atol=FORCE_TOLERANCE_N)
 
 
-def test_batch_path_forces_as_stored():
+def test_the_former_batch_path_forces_as_stored_agree_too():
     stamps, forces, _ = compute_forces(STORED['stamps_ns'], STORED['chainage_m'],
-                                       STORED['z_up_m'], VehicleTrackParameters(), batch=True)
+                                       STORED['z_up_m'], VehicleTrackParameters())
     np.testing.assert_array_equal(stamps, STORED['batch_stamps_ns'])
     np.testing.assert_allclose(forces, STORED['batch_forces_n'], rtol=0, atol=FORCE_TOLERANCE_N)
 

@@ -99,7 +99,7 @@ def _settings(args, params, limits):
     from vt_dynamics.fleet.batch import FleetSettings
     return FleetSettings(params=params, rate_hz=args.rate_hz, substeps=args.substeps,
                          limits=limits, topic=args.topic,
-                         storage=args.storage, batch=args.batch,
+                         storage=args.storage,
                          total_force_limit_n=args.total_force_limit_n,
                          dynamic_force_limit_n=args.dynamic_force_limit_n,
                          summary_only=args.summary_only)

@@ -5,6 +5,7 @@
 the irregularity source node's profile (same synthesis, same stamps) as a bag or a CSV file.
 """
 
+import argparse
 import math
 from pathlib import Path
 import sys
@@ -75,7 +76,7 @@ def _run_process(args):
     report = process_bag(args.in_bag, args.out_bag, params, rate_hz=args.rate_hz,
                          topic=args.topic, storage=args.storage, overwrite=args.overwrite,
                          csv_path=args.csv, limits=limits, progress=Progress('process'),
-                         batch=args.batch, substeps=args.substeps)
+                         substeps=args.substeps)
     elapsed = time.perf_counter() - started
     rejected = ', '.join(f'{kind} {count}' for kind, count in report.rejected.items()) or 'none'
     print(f'processed {report.samples} samples ({report.accepted} accepted; rejected/events: '
@@ -165,10 +166,8 @@ def register(subparsers):
     process.add_argument('--max-speed-mps', type=float, default=limits.max_speed_mps)
     process.add_argument('--max-gap-m', type=float, default=limits.max_gap_m)
     process.add_argument('--max-gap-s', type=float, default=limits.max_gap_s)
-    process.add_argument('--batch', action='store_true',
-                         help='vectorised engine path: about twice as fast, equal to the live '
-                              "node's forces within 3e-8 N (default: the node's per-sample "
-                              'path, equal bit for bit)')
+    # Kept so scripts that pass it still run: the engine has one path, exact and fast.
+    process.add_argument('--batch', action='store_true', help=argparse.SUPPRESS)
     fleet_process.add_arguments(process)
     process.set_defaults(func=_run_process)
 

@@ -64,7 +64,6 @@ class FleetSettings:
     limits: InputLimits = InputLimits()
     topic: str = IRREGULARITY_TOPIC
     storage: str = 'mcap'
-    batch: bool = False
     total_force_limit_n: float = None
     dynamic_force_limit_n: float = None
     summary_only: bool = False
@@ -74,7 +73,7 @@ class FleetSettings:
         settings = {'params': self.params.to_dict(), 'rate_hz': self.rate_hz,
                     'substeps': self.substeps,
                     'limits': asdict(self.limits), 'topic': self.topic, 'storage': self.storage,
-                    'batch': self.batch, 'total_force_limit_n': self.total_force_limit_n,
+                    'total_force_limit_n': self.total_force_limit_n,
                     'dynamic_force_limit_n': self.dynamic_force_limit_n,
                     'version': __version__}
         text = json.dumps(settings, sort_keys=True, default=repr)
@@ -168,7 +167,7 @@ def process_one(task):
         out_bag = None if settings.summary_only else task.force_bag
         result = run_bag(task.input, out_bag, settings.params, settings.rate_hz, settings.topic,
                          settings.storage, overwrite=True, limits=settings.limits,
-                         batch=settings.batch, substeps=settings.substeps)
+                         substeps=settings.substeps)
         limits = default_limits(settings.total_force_limit_n, settings.dynamic_force_limit_n)
         bag_row, km_rows = summarise(result, settings.params, limits)
         record = {'schema': RECORD_SCHEMA, 'bag': task.name, 'input': task.input,

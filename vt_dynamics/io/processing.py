@@ -23,8 +23,9 @@ from vt_dynamics.io.bags import IRREGULARITY_TOPIC, IRREGULARITY_TYPE, iter_raw_
 from vt_dynamics.io.bags import read_irregularity
 from vt_dynamics.model.engine import DEFAULT_SUBSTEPS, InputLimits, StreamingEngine
 
-#: Samples per engine push: bounds memory of the intermediate arrays and paces progress.
-PROCESS_CHUNK_SAMPLES = 50_000
+#: Samples per engine push: bounds memory of the intermediate arrays (about 5 kB per sample at
+#: 5 substeps) and paces progress; the outputs do not depend on it.
+PROCESS_CHUNK_SAMPLES = 10_000
 #: Output steps encoded per chunk when writing a force bag: bounds the encoded messages held.
 ENCODE_CHUNK_STEPS = 65_536
 
@@ -101,14 +102,12 @@ class ProcessReport:
 
 
 def compute_outputs(stamps_ns, chainage_m, z_up_m, params, rate_hz=1000.0, limits=None,
-                    progress=None, batch=False, events=None, substeps=DEFAULT_SUBSTEPS):
+                    progress=None, events=None, substeps=DEFAULT_SUBSTEPS):
     """
     Run the streaming engine over a whole recorded profile: forces and carbody accelerations.
 
-    By default the samples are fed one at a time through the node's own call
-    (:meth:`StreamingEngine.push_sample`), so the forces equal the live node's bit for bit
-    (about 40 us per sample). ``batch=True`` feeds chunks through the vectorised path: about
-    twice as fast, equal to the live forces within 3e-8 N (round-off of the other grouping).
+    The samples go through :meth:`StreamingEngine.push` in chunks: the engine's one path,
+    which gives the live node's outputs bit for bit however the samples are grouped.
 
     Parameters
     ----------
@@ -122,8 +121,6 @@ def compute_outputs(stamps_ns, chainage_m, z_up_m, params, rate_hz=1000.0, limit
         Plausibility limits (default: the node's defaults).
     progress : callable, optional
         Called with (samples done, samples total).
-    batch : bool
-        Use the vectorised batch path instead of the live one.
     events : list, optional
         If given, ``(sample index, kind)`` of every rejected sample and re-synchronisation is
         appended to it, in order (the summary tables place them by chainage).
@@ -151,37 +148,22 @@ def compute_outputs(stamps_ns, chainage_m, z_up_m, params, rate_hz=1000.0, limit
     started = time.perf_counter()
     for start in range(0, total, PROCESS_CHUNK_SAMPLES):
         stop = min(total, start + PROCESS_CHUNK_SAMPLES)
-        if batch:
-            output = engine.push(stamps_ns[start:stop], chainage_m[start:stop],
-                                 z_up_m[start:stop])
-            out_stamps.append(output.stamps_ns)
-            out_forces.append(output.forces_n)
-            out_accelerations.append(output.accelerations_up_mps2)
-            if events is not None:
-                events.extend((start + index, kind) for kind, index, _ in output.events)
-        else:
-            push_sample = engine.push_sample
-            for index, sample in enumerate(zip(stamps_ns[start:stop].tolist(),
-                                               chainage_m[start:stop].tolist(),
-                                               z_up_m[start:stop].tolist()), start):
-                output = push_sample(*sample)
-                if output.events and events is not None:
-                    events.extend((index, kind) for kind, _, _ in output.events)
-                if output.stamps_ns.size:
-                    out_stamps.append(output.stamps_ns)
-                    out_forces.append(output.forces_n)
-                    out_accelerations.append(output.accelerations_up_mps2)
+        output = engine.push(stamps_ns[start:stop], chainage_m[start:stop], z_up_m[start:stop])
+        out_stamps.append(output.stamps_ns)
+        out_forces.append(output.forces_n)
+        out_accelerations.append(output.accelerations_up_mps2)
+        if events is not None:
+            events.extend((start + index, kind) for kind, index, _ in output.events)
         if progress is not None:
             progress(stop, total)
     engine.stepping_s = time.perf_counter() - started
-    if out_stamps:
-        return (np.concatenate(out_stamps), np.concatenate(out_forces),
-                np.concatenate(out_accelerations), engine)
-    return np.empty(0, dtype=np.int64), np.empty((0, 4)), np.empty((0, 3)), engine
+    return (np.concatenate(out_stamps), np.concatenate(out_forces),
+            np.concatenate(out_accelerations), engine) if out_stamps else (
+        np.empty(0, dtype=np.int64), np.empty((0, 4)), np.empty((0, 3)), engine)
 
 
 def compute_forces(stamps_ns, chainage_m, z_up_m, params, rate_hz=1000.0, limits=None,
-                   progress=None, batch=False, events=None, substeps=DEFAULT_SUBSTEPS):
+                   progress=None, events=None, substeps=DEFAULT_SUBSTEPS):
     """
     Run the streaming engine over a whole recorded profile: :func:`compute_outputs`, forces only.
 
@@ -191,7 +173,7 @@ def compute_forces(stamps_ns, chainage_m, z_up_m, params, rate_hz=1000.0, limits
 
     """
     stamps, forces, _, engine = compute_outputs(stamps_ns, chainage_m, z_up_m, params, rate_hz,
-                                                limits, progress, batch, events, substeps)
+                                                limits, progress, events, substeps)
     return stamps, forces, engine
 
 
@@ -213,7 +195,7 @@ class BagResult:
 
 def run_bag(in_bag, out_bag, params, rate_hz=1000.0, topic=IRREGULARITY_TOPIC,
             storage='mcap', overwrite=False, csv_path=None, limits=None, progress=None,
-            batch=False, substeps=DEFAULT_SUBSTEPS):
+            substeps=DEFAULT_SUBSTEPS):
     """
     Do what :func:`process_bag` does and return the arrays too; ``out_bag=None`` writes no bag.
 
@@ -231,7 +213,7 @@ def run_bag(in_bag, out_bag, params, rate_hz=1000.0, topic=IRREGULARITY_TOPIC,
     stamps, chainage, z_up = read_irregularity(in_bag, topic)
     events = []
     forces_stamps, forces, accelerations, engine = compute_outputs(
-        stamps, chainage, z_up, params, rate_hz, limits, progress, batch, events, substeps)
+        stamps, chainage, z_up, params, rate_hz, limits, progress, events, substeps)
     if out_bag is not None:
         write_force_bag(in_bag, out_bag, forces_stamps, forces, accelerations, topic, storage,
                         overwrite)
@@ -250,7 +232,7 @@ def run_bag(in_bag, out_bag, params, rate_hz=1000.0, topic=IRREGULARITY_TOPIC,
 
 def process_bag(in_bag, out_bag, params, rate_hz=1000.0, topic=IRREGULARITY_TOPIC,
                 storage='mcap', overwrite=False, csv_path=None, limits=None, progress=None,
-                batch=False, substeps=DEFAULT_SUBSTEPS):
+                substeps=DEFAULT_SUBSTEPS):
     """
     Read irregularity samples from ``in_bag``, compute forces, write ``out_bag`` (and a CSV).
 
@@ -265,7 +247,7 @@ def process_bag(in_bag, out_bag, params, rate_hz=1000.0, topic=IRREGULARITY_TOPI
 
     """
     return run_bag(in_bag, Path(out_bag), params, rate_hz, topic, storage, overwrite, csv_path,
-                   limits, progress, batch, substeps).report
+                   limits, progress, substeps).report
 
 
 def write_force_bag(in_bag, out_bag, forces_stamps, forces, accelerations,

@@ -25,15 +25,16 @@ numbers cannot drift apart::
   static equilibrium of the first input, so no start-up step is injected.
 - Bad samples are rejected and counted by kind; a gap starts a clean re-synchronisation.
 
-Twin paths, kept on purpose: :meth:`StreamingEngine.push_sample` (one sample, scalar code: the
-live node's call) and :meth:`StreamingEngine.push` (arrays, vectorised: bags and studies)
-compute the same forces; the live path is what the node publishes bit for bit, the batch path
-agrees to round-off (3e-8 N). ``test_forces_fixture`` holds each to a stored fixture and
-``test_engine`` holds them to each other. Parts: :mod:`.force_model`, :mod:`.profile_window`,
-:mod:`.input_checks`, :mod:`.engine_types`.
+One path for every caller: :meth:`StreamingEngine.push_sample` (the live node's call, one
+sample) and :meth:`StreamingEngine.push` (arrays: bags, studies) run the same code and give the
+same bits however the samples are grouped. The profile is evaluated with elementwise
+arithmetic only (no BLAS, no ``pow``), so each value is the same alone or in an array; the
+model's block grid is fixed by the segment, not by the calls (:class:`.DiscreteForceModel`).
+``test_engine`` holds this for any grouping, and ``test_forces_fixture`` holds both to a stored
+fixture. Parts: :mod:`.force_model`, :mod:`.profile_window`, :mod:`.input_checks`,
+:mod:`.engine_types`.
 """
 
-import bisect
 import math
 
 import numpy as np
@@ -42,21 +43,18 @@ from vt_dynamics.contract import NANOSECONDS_PER_SECOND
 
 # The engine's parts, importable from here as before they had their own modules.
 from .engine_types import (engine_output, EngineOutput, INPUT_LOST)  # noqa: F401
-from .force_model import (ACCELERATION_POINTS, check_substeps, DEFAULT_SUBSTEPS,  # noqa: F401
-                          DiscreteForceModel, EngineError, MAX_SUBSTEPS, N_FORCE_OUTPUTS,
-                          rate_to_period_ns,
-                          SHORT_BLOCK_MAX_STEPS)
+from .force_model import (ACCELERATION_POINTS, check_substeps,  # noqa: F401
+                          DEFAULT_BLOCK_STEPS, DEFAULT_SUBSTEPS, DiscreteForceModel,
+                          EngineError, MAX_SUBSTEPS, N_FORCE_OUTPUTS, rate_to_period_ns)
 from .input_checks import (classify_sample, InputLimits, REJECTION_KINDS,  # noqa: F401
                            RESYNC_KINDS)
 from .profile_window import (ProfileWindow, SPLINE_LAG_SAMPLES,  # noqa: F401
                              SPLINE_START_SAMPLES)
 
 #: At most this many samples from the scan position are checked one by one with scalar code
-#: (the live path: one sample per message), where numpy's per-call overhead dominates.
+#: (the live path: one sample per message), where numpy's per-call overhead dominates; the
+#: verdicts are the same either way.
 SCALAR_SCAN_MAX_SAMPLES = 8
-#: Up to this many internal steps per live call are evaluated with scalar code; more (with
-#: substeps > 1) go through numpy, cheaper from about 6 steps of 4 axles (measured).
-LIVE_SCALAR_MAX_INTERNAL_STEPS = 6
 #: Samples checked per vectorised chunk of a bulk push: bounds the temporaries, and a bad
 #: sample is found within one chunk.
 SCAN_CHUNK_SAMPLES = 4096
@@ -74,14 +72,15 @@ class StreamingEngine:
     limits : InputLimits
         Plausibility limits for the input.
     block_length : int
-        Block of the lifted recursion (speed only; results equal to round-off).
+        Output steps per block of the anchored recursion (speed only: results equal to
+        round-off for any length, and bit-equal for any grouping of the input at one length).
     substeps : int
         Internal model steps per output step (the output stays on the ``rate_hz`` grid);
         must divide the output period into whole nanoseconds.
 
     """
 
-    def __init__(self, params, rate_hz=1000.0, limits=None, block_length=64,
+    def __init__(self, params, rate_hz=1000.0, limits=None, block_length=DEFAULT_BLOCK_STEPS,
                  substeps=DEFAULT_SUBSTEPS):
         """Build the discrete model and start unsynchronised."""
         self.period_ns = rate_to_period_ns(rate_hz)
@@ -144,8 +143,8 @@ class StreamingEngine:
         """
         Feed one sample: the live node's call, the same result as ``push`` of one sample.
 
-        Kept free of per-call array conversions, which cost more than the arithmetic when a
-        message brings one sample and three or four output steps.
+        The sample is checked with scalar code (cheaper than numpy for one sample); the
+        outputs come from the same code as :meth:`push`.
 
         Returns
         -------
@@ -309,9 +308,14 @@ class StreamingEngine:
         self.window.append(stamp_ns, chainage_m, z_up_m)
         self.accepted_count += 1
         self.last_input_stamp_ns = stamp_ns
-        if last is not None and stamp_ns > last[0]:
-            self.implied_speed_mps = (chainage_m - last[1]) * NANOSECONDS_PER_SECOND / (
-                stamp_ns - last[0])
+        if last is not None:
+            self._note_speed(last[0], last[1], stamp_ns, chainage_m)
+
+    def _note_speed(self, stamp_0_ns, chainage_0_m, stamp_1_ns, chainage_1_m):
+        """Set the implied speed from two consecutive accepted samples [m/s]."""
+        if stamp_1_ns > stamp_0_ns:
+            self.implied_speed_mps = (chainage_1_m - chainage_0_m) * NANOSECONDS_PER_SECOND / (
+                stamp_1_ns - stamp_0_ns)
 
     def _accept(self, stamps, chainage, z_up):
         if stamps.size == 0:
@@ -327,93 +331,59 @@ class StreamingEngine:
         if stamps.size >= 2:
             previous = (int(stamps[-2]), float(chainage[-2]))
         if previous is not None:
-            dt = (int(stamps[-1]) - previous[0]) / NANOSECONDS_PER_SECOND
-            if dt > 0:
-                self.implied_speed_mps = (float(chainage[-1]) - previous[1]) / dt
+            self._note_speed(previous[0], previous[1], int(stamps[-1]), float(chainage[-1]))
 
-    def _compute_few_steps(self, last_step):
-        """Compute a few due steps with plain floats (the live path); same maths as below."""
+    def _first_covered_step(self, first_step, last_step):
+        """First output step whose rear axle is past the spline's start-up samples, or None."""
         window = self.window
-        origin = self.origin_ns
-        period, step_ns, substeps = self.period_ns, self.step_ns, self.substeps
-        stamps = window.stamps_ns.tolist()
-        chainage = window.chainage_m.tolist()
-        distances = self.axle_distances_m.tolist()
-        steps = range(self.next_step, last_step + 1)
-        # Output step k is computed from internal steps (k - 1) S + 1 .. k S.
-        internal = range((steps.start - 1) * substeps + 1, last_step * substeps + 1)
-        if len(internal) > LIVE_SCALAR_MAX_INTERNAL_STEPS:
-            # Many internal steps (substeps > 1): numpy beats the scalar loop; the batch maths.
-            offsets = np.arange(internal.start, internal.stop, dtype=np.int64) * step_ns
-            grid = window.front_chainage(offsets, origin)[:, None] - self.axle_distances_m
-            eta = -window.interpolate(grid)
-            positions = grid[-1].tolist()
-        else:
-            positions = []
-            for step in internal:
-                offset = step * step_ns
-                # Leading axle: linear in time between the samples that bracket it.
-                j = min(max(bisect.bisect_right(stamps, origin + offset) - 1, 0),
-                        len(stamps) - 2)
-                t0 = float(stamps[j] - origin)
-                fraction = (offset - t0) / float(stamps[j + 1] - stamps[j])
-                front = chainage[j] + (chainage[j + 1] - chainage[j]) * fraction
-                positions.extend(front - distance for distance in distances)
-            eta = -window.interpolate_positions(positions, chainage).reshape(-1, len(distances))
-        outputs = self.model.run(eta)  # forces, then accelerations
-        self.next_step = last_step + 1
-        out_stamps = origin + period * np.arange(steps.start, steps.stop, dtype=np.int64)
-        self.output_count += len(steps)
-        self.last_output_stamp_ns = int(out_stamps[-1])
-        rear_index = bisect.bisect_right(chainage, positions[-1]) - 2
-        window.drop_before(max(0, rear_index))
-        return out_stamps, outputs
+        steps = np.arange(first_step, last_step + 1, dtype=np.int64)
+        front = window.front_chainage(steps * self.period_ns, self.origin_ns)
+        covered = front - self.axle_distances_m[-1] >= window.chainage_m[SPLINE_START_SAMPLES]
+        return int(steps[np.argmax(covered)]) if covered.any() else None
+
+    def _eta_at(self, internal_steps):
+        """
+        Irregularity under each wheel at internal steps [m, positive down], shape (n, 4).
+
+        Also returns the wheels' chainages [m], shape (4, n): one sorted row per axle, the
+        layout in which the spline lookup is fastest.
+        """
+        front = self.window.front_chainage(internal_steps * self.step_ns, self.origin_ns)
+        positions = front[None, :] - self.axle_distances_m[:, None]
+        # The model's eta is positive downwards (the paper's convention).
+        return -self.window.interpolate(positions).T, positions
 
     def _compute_due_steps(self):
+        """Step the model to the last output step the profile covers; (stamps, outputs)."""
         window = self.window
         usable = window.usable_count
         if usable < SPLINE_START_SAMPLES + 2:
             return None
-        origin = self.origin_ns
         # The leading axle may advance up to the last sample whose spline moment is frozen.
-        available_ns = int(window.stamps_ns[usable - 1]) - origin
-        last_step = available_ns // self.period_ns
+        last_step = (int(window.stamps_ns[usable - 1]) - self.origin_ns) // self.period_ns
         if last_step < self.next_step:
             return None
-        # A few steps (the live path) go through the cached short-block forms.
-        if self.started and last_step - self.next_step + 1 <= SHORT_BLOCK_MAX_STEPS:
-            return self._compute_few_steps(int(last_step))
-        steps = np.arange(self.next_step, last_step + 1, dtype=np.int64)
-        offsets_ns = steps * self.period_ns
-        front = window.front_chainage(offsets_ns, origin)
-        rear_limit = window.chainage_m[SPLINE_START_SAMPLES] if not self.started else -math.inf
-        covered = front - self.axle_distances_m[-1] >= rear_limit
+        first_step = self.next_step
+        substeps = self.substeps
         if not self.started:
-            first = int(np.argmax(covered)) if covered.any() else None
-            if first is None:
-                self.next_step = int(last_step) + 1
+            first_step = self._first_covered_step(first_step, last_step)
+            if first_step is None:
+                self.next_step = last_step + 1
                 return None
-            steps = steps[first:]
-        if self.substeps > 1 or not self.started:
-            # Output step k from internal steps (k - 1) S + 1 .. k S (the profile at each).
-            internal = np.arange((steps[0] - 1) * self.substeps + 1,
-                                 steps[-1] * self.substeps + 1, dtype=np.int64)
-            offsets_ns = internal * self.step_ns
-            front = window.front_chainage(offsets_ns, origin)
-        positions = front[:, None] - self.axle_distances_m[None, :]
-        # The model's eta is positive downwards (the paper's convention).
-        eta = -window.interpolate(positions)
+        # Output step k from internal steps (k - 1) S + 1 .. k S (the profile at each); a start
+        # also takes the internal step before, for the input rate.
+        begin = (first_step - 1) * substeps + (1 if self.started else 0)
+        internal = np.arange(begin, last_step * substeps + 1, dtype=np.int64)
+        eta, positions = self._eta_at(internal)
         if not self.started:
-            # Input rate at the first step, by a backward difference one step earlier (the
-            # window still holds those samples: outputs start SPLINE_START_SAMPLES in).
-            earlier = window.front_chainage(offsets_ns[:1] - self.step_ns, origin)
-            eta_before = -window.interpolate(earlier[:, None] - self.axle_distances_m[None, :])
-            rate = (eta[0] - eta_before[0]) * (NANOSECONDS_PER_SECOND / self.step_ns)
+            rate = (eta[1] - eta[0]) * (NANOSECONDS_PER_SECOND / self.step_ns)
+            eta = eta[1:]
             self.model.start_at_equilibrium(eta[0], rate)
             self.started = True
         outputs = self.model.run(eta)  # forces, then accelerations
-        self.next_step = int(steps[-1]) + 1
-        stamps = origin + steps * self.period_ns
+        self.next_step = last_step + 1
+        stamps = self.origin_ns + np.arange(first_step, last_step + 1,
+                                            dtype=np.int64) * self.period_ns
         self.output_count += stamps.size
         self.last_output_stamp_ns = int(stamps[-1])
         # Keep the rear axle's interval and its left neighbour; older samples are not needed.

@@ -68,8 +68,11 @@ def rate_to_period_ns(rate_hz):
     return int(round(period))
 
 
-#: Blocks up to this many steps use a cached lifted form of their own length (live path).
-SHORT_BLOCK_MAX_STEPS = 16
+#: Output steps per block of the anchored recursion (see :class:`DiscreteForceModel`): the state
+#: is carried from block to block, outputs inside a block come from the block's first state and
+#: its inputs. Longer blocks mean fewer sequential steps offline but longer products per output
+#: live (about 4 S B inputs); 16 at S = 5 keeps both near their floor (``bench_stepping``).
+DEFAULT_BLOCK_STEPS = 16
 #: Internal steps per output step, chosen by measurement (README "Isolated defects"): the P2
 #: force of a dipped joint (V, 2 alpha = 10 mrad, 2 m) at 1 kHz of output against a Radau
 #: reference, 80-300 km/h: worst error 4.8 % with 1 (the kink excites the stiff track modes,
@@ -97,18 +100,59 @@ def check_substeps(substeps, period_ns=None):
     return int(substeps)
 
 
+class _BlockForms:
+    """
+    The lifted matrices of one block: per-output observability and Markov rows, reachability.
+
+    A block is ``block`` output steps of ``substeps`` internal steps each. With x0 the state
+    before the block's first internal input and u_0 .. u_{B S - 1} its inputs, output r is
+    taken at internal step m = (r + 1) S - 1::
+
+        y_r   = C A^m x0 + sum_{i <= m} M_{m - i} u_i          M_0 = D, M_j = C A^(j-1) B
+        x_end = A^(B S) x0 + sum_i A^(B S - 1 - i) B u_i
+
+    Everything is stored transposed, so a product is ``vector @ matrix``: numpy hands each such
+    product to the same BLAS matrix-vector kernel whether it is one call (live) or one slice of
+    a stacked ``(G, 1, K) @ (K, N)`` product (offline), which is what makes both paths give the
+    same bits (a full matrix-matrix product would round differently).
+    """
+
+    def __init__(self, discrete, block, substeps):
+        a, b, c, d = discrete.a, discrete.b, discrete.c, discrete.d
+        internal = block * substeps
+        powers = [np.eye(a.shape[0])]
+        for _ in range(internal):
+            powers.append(a @ powers[-1])
+        markov = [d] + [c @ powers[j - 1] @ b for j in range(1, internal)]
+        #: Per output r: [(C A^m)^T; the Markov rows of inputs 0..m], shape
+        #: (n_states + (m + 1) n_in, n_out), to multiply [x0, u_0, .., u_m].
+        self.output_t = []
+        for r in range(block):
+            m = (r + 1) * substeps - 1
+            self.output_t.append(np.ascontiguousarray(np.vstack(
+                [(c @ powers[m]).T] + [markov[m - i].T for i in range(m + 1)])))
+        #: Inputs of a whole block to the next block's first state, shape (B S n_in, n_states).
+        self.reachability_t = np.ascontiguousarray(
+            np.vstack([(powers[internal - 1 - i] @ b).T for i in range(internal)]))
+        #: (A^(B S))^T, shape (n_states, n_states).
+        self.transition_t = np.ascontiguousarray(powers[internal].T)
+
+
 class DiscreteForceModel:
     """
     The Tustin-discretised model with its state, stepped over blocks of inputs.
 
-    Long blocks use a block-lifted recursion (the state carried only at block boundaries, the
-    outputs inside a block from the Markov parameters as one matrix product), short ones the
-    direct state update; both are exact to round-off.
+    One recursion for every caller, anchored on a fixed block grid: the state is carried from
+    the start of one block of ``block_length`` output steps to the next, and every output is
+    computed from its block's first state and the block's inputs so far (:class:`_BlockForms`).
+    Where the block boundaries fall depends only on how many output steps were run since the
+    start (or the last :meth:`rebuild`), never on how the inputs were grouped into calls, and
+    every product has the same shape whichever way it is computed: one output step at a time
+    (the live node) and a whole route at once (``process``) give the same bits.
 
     With ``substeps`` S > 1 the model is discretised at ``dt_s / S`` and stepped S times per
     output step: inputs are given at every internal step, outputs kept at every S-th (the last
-    internal step of each group of S). The lifted forms take the n S inputs and produce only
-    the n output rows, so the extra cost is in the state recursion, not in unused outputs.
+    internal step of each group of S).
 
     Inputs are eta_1..4 [m, positive down, the paper's convention], shape (n S, 4); outputs
     the rows of :func:`output_state_space`, shape (n, n_out): the per-wheel dynamic forces
@@ -116,30 +160,27 @@ class DiscreteForceModel:
     positive up] at :data:`ACCELERATION_POINTS`.
     """
 
-    def __init__(self, params, dt_s, block_length=64, substeps=1):
+    def __init__(self, params, dt_s, block_length=DEFAULT_BLOCK_STEPS, substeps=1):
         """Discretise ``params`` at step ``dt_s / substeps`` [s]; the state starts at rest."""
-        if int(block_length) < 2:
-            raise EngineError(f'block_length = {block_length!r} must be at least 2')
+        if isinstance(block_length, bool) or int(block_length) < 1:
+            raise EngineError(f'block_length = {block_length!r} must be at least 1')
         self.block_length = int(block_length)
         self.substeps = check_substeps(substeps)
         #: Output step [s]; the model steps at ``step_s = dt_s / substeps``.
         self.dt_s = float(dt_s)
         self.step_s = self.dt_s / self.substeps
-        self._x = None
-        self._x_prev = None
-        self._u_prev = None
         self._build(params)
         self.reset()
 
     def _build(self, params):
         self.params = params
-        self._short_blocks = {}
         self.continuous = output_state_space(params)
         self.discrete = discretise_bilinear(self.continuous, self.step_s)
-        d = self.discrete
-        # [y; x_next] = [[C, D], [A, B]] [x; u]: one matrix-vector product per direct step.
-        self._stacked = np.block([[d.c, d.d], [d.a, d.b]])
-        self._lifted = None
+        self._forms = _BlockForms(self.discrete, self.block_length, self.substeps)
+        #: Inputs of one block, flattened internal-step major.
+        self._block_inputs = self.block_length * self.substeps * self.n_inputs
+        #: The block's working vector: its first state, then its inputs.
+        self._block_width = self.n_states + self._block_inputs
 
     @property
     def n_states(self):
@@ -158,10 +199,19 @@ class DiscreteForceModel:
 
     def reset(self):
         """Put the state at rest (all coordinates and velocities zero)."""
-        self._x = np.zeros(self.n_states)
-        self._x_prev = None
-        self._u_prev = None
-        self._last_block = None
+        self._start_block(np.zeros(self.n_states), last_step=None)
+
+    def _start_block(self, anchor, last_step):
+        """Begin a block grid at state ``anchor``; ``last_step`` = (x_d, u) of the step before."""
+        #: [x0, u_0, u_1, ...]: the state before the current block's first internal input, then
+        #: the block's inputs so far (the first ``_filled`` internal steps' worth).
+        self._block = np.zeros(self._block_width)
+        self._block[:self.n_states] = anchor
+        self._filled = 0
+        #: The working vector of the last completed block, or None.
+        self._completed = None
+        #: (x_d, u) of the last internal step before this grid began, or None.
+        self._step_before = last_step
 
     def start_at_equilibrium(self, eta_m, eta_rate_mps=None):
         """
@@ -182,15 +232,39 @@ class DiscreteForceModel:
         static_map = -np.linalg.solve(a[n:, :n], b[n:])
         physical = np.concatenate([static_map @ eta, static_map @ rate])
         m = np.eye(self.n_states) - 0.5 * self.step_s * a
-        self._x = m @ physical - 0.5 * self.step_s * (b @ eta)
-        self._x_prev = None
-        self._u_prev = eta.copy()
-        self._last_block = None
+        self._start_block(m @ physical - 0.5 * self.step_s * (b @ eta), last_step=None)
+
+    def start_from_state(self, state):
+        """Start a new block grid from the discrete state x_d ``state`` (shape (n_states,))."""
+        state = np.asarray(state, dtype=float)
+        if state.shape != (self.n_states,):
+            raise ValueError(f'state must have shape ({self.n_states},), got {state.shape}')
+        self._start_block(state.copy(), last_step=None)
 
     @property
     def state(self):
-        """Copy of the discrete state x_d[k] (the state before the next step)."""
-        return self._x.copy()
+        """Copy of the discrete state x_d[k] (the state before the next internal step)."""
+        x_before, u_last = self._last_step() or (None, None)
+        if x_before is None:
+            return self._block[:self.n_states].copy()
+        d = self.discrete
+        return d.a @ x_before + d.b @ u_last
+
+    def _last_step(self):
+        """(x_d[k-1], u[k-1]) of the last internal step taken, or None before any."""
+        if self._filled:
+            block, steps = self._block, self._filled
+        elif self._completed is not None:
+            block, steps = self._completed, self.block_length * self.substeps
+        else:
+            return self._step_before
+        # Re-step the block to the last internal step (only a parameter change needs this).
+        d, n = self.discrete, self.n_states
+        u = block[n:n + steps * self.n_inputs].reshape(steps, self.n_inputs)
+        x = block[:n]
+        for k in range(steps - 1):
+            x = d.a @ x + d.b @ u[k]
+        return x, u[-1].copy()
 
     def physical_state(self):
         """
@@ -199,78 +273,38 @@ class DiscreteForceModel:
         The Tustin realisation's state is shifted by the input: x = M^-1 (x_d + dt/2 B u) with
         M = I - A dt/2. Rebuilding from this keeps the trajectory, hence the forces, continuous.
         """
-        x_prev = self._previous_state()
-        if x_prev is None:
+        last = self._last_step()
+        if last is None:
             return None
+        x_before, u_last = last
         a, b = self.continuous.a, self.continuous.b
         m = np.eye(self.n_states) - 0.5 * self.step_s * a
-        return np.linalg.solve(m, x_prev + 0.5 * self.step_s * (b @ self._u_prev))
-
-    def _previous_state(self):
-        """x_d[k-1] of the last step taken; a short lifted block is re-stepped to get it."""
-        if self._last_block is not None:
-            x, u = self._last_block
-            d = self.discrete
-            for k in range(u.shape[0] - 1):
-                x = d.a @ x + d.b @ u[k]
-            self._x_prev, self._last_block = x, None
-        return self._x_prev
+        return np.linalg.solve(m, x_before + 0.5 * self.step_s * (b @ u_last))
 
     def rebuild(self, params):
         """
         Switch to new parameters mid-run without a jump in the forces.
 
         The last step is re-taken with the new discrete model from the physical state at that
-        step, so the new model continues the same physical trajectory.
+        step, so the new model continues the same physical trajectory; a new block grid starts
+        at the next output step.
         """
+        last = self._last_step()
         physical = self.physical_state()
-        u_prev = self._u_prev
         self._build(params)
         if physical is None:
             self.reset()
             return
+        u_last = last[1]
         a, b = self.continuous.a, self.continuous.b
         m = np.eye(self.n_states) - 0.5 * self.step_s * a
-        x_prev = m @ physical - 0.5 * self.step_s * (b @ u_prev)
-        self._x_prev = x_prev
-        self._last_block = None
-        self._x = self.discrete.a @ x_prev + self.discrete.b @ u_prev
-
-    def _lifted_matrices(self):
-        if self._lifted is None:
-            self._lifted = self._lifted_for(self.block_length)
-        return self._lifted
-
-    def _lifted_for(self, block):
-        """
-        Markov (Toeplitz), observability, reachability and transition matrices of a block.
-
-        A block is ``block`` output steps, ``block * substeps`` internal steps; only the rows
-        of the output steps (internal step (r + 1) substeps - 1 for output r) are formed.
-        """
+        x_before = m @ physical - 0.5 * self.step_s * (b @ u_last)
         d = self.discrete
-        n_out, n_in = d.c.shape[0], d.b.shape[1]
-        substeps = self.substeps
-        internal = block * substeps
-        powers = [np.eye(self.n_states)]
-        for _ in range(internal):
-            powers.append(d.a @ powers[-1])
-        markov = [d.d] + [d.c @ powers[i - 1] @ d.b for i in range(1, internal)]
-        toeplitz = np.zeros((block * n_out, internal * n_in))
-        for row in range(block):
-            step = (row + 1) * substeps - 1
-            for col in range(step + 1):
-                toeplitz[row * n_out:(row + 1) * n_out,
-                         col * n_in:(col + 1) * n_in] = markov[step - col]
-        observability = np.vstack([d.c @ powers[(r + 1) * substeps - 1] for r in range(block)])
-        reachability = np.hstack([powers[internal - 1 - c] @ d.b for c in range(internal)])
-        # Stored transposed so the products below are row-major GEMMs over all blocks.
-        return (np.ascontiguousarray(toeplitz.T), np.ascontiguousarray(observability.T),
-                np.ascontiguousarray(reachability.T), powers[internal])
+        self._start_block(d.a @ x_before + d.b @ u_last, last_step=(x_before, u_last))
 
     def run(self, eta_m):
         """
-        Step the model over a block of inputs.
+        Step the model over consecutive internal inputs.
 
         Parameters
         ----------
@@ -286,71 +320,65 @@ class DiscreteForceModel:
 
         """
         u = np.asarray(eta_m, dtype=float)
-        substeps, n_in, n_out = self.substeps, self.n_inputs, self.n_outputs
+        substeps, n_in = self.substeps, self.n_inputs
         if u.ndim != 2 or u.shape[1] != n_in or u.shape[0] % substeps:
             raise ValueError(f'eta_m must have shape (n * {substeps}, {n_in}) (inputs at every '
                              f'internal step), got {u.shape}')
         n = u.shape[0] // substeps
-        forces = np.empty((n, n_out))
-        if n == 0:
-            return forces
-        if n <= SHORT_BLOCK_MAX_STEPS:
-            return self._run_short(u)
-        block = self.block_length
-        # Keep at least the final step for the direct update, so x_d[n-1] is known exactly
-        # (a parameter rebuild re-takes the last step from it).
-        n_lifted = ((n - 1) // block) * block
-        if n_lifted:
-            forces[:n_lifted] = self._run_lifted(u[:n_lifted * substeps])
-        stacked = self._stacked
-        n_states = self.n_states
-        joint = np.empty(n_states + n_in)
-        x_prev = self._x_prev
-        joint[:n_states] = self._x
-        for k in range(n_lifted * substeps, n * substeps):
-            joint[n_states:] = u[k]
-            x_prev = joint[:n_states].copy()
-            result = stacked @ joint
-            if (k + 1) % substeps == 0:
-                forces[k // substeps] = result[:n_out]
-            joint[:n_states] = result[n_out:]
-        self._x, self._x_prev, self._u_prev = joint[:n_states].copy(), x_prev, u[-1].copy()
-        self._last_block = None
-        return forces
+        outputs = np.empty((n, self.n_outputs))
+        flat = np.ascontiguousarray(u).reshape(u.size)
+        per_step = substeps * n_in
+        done = 0
+        if self._filled:  # finish the block in progress
+            done = min(n, self.block_length - self._filled // substeps)
+            self._run_in_block(flat[:done * per_step], outputs[:done])
+        whole = (n - done) // self.block_length
+        if whole:
+            stop = done + whole * self.block_length
+            self._run_whole_blocks(flat[done * per_step:stop * per_step], outputs[done:stop])
+            done = stop
+        if done < n:
+            self._run_in_block(flat[done * per_step:], outputs[done:])
+        return outputs
 
-    def _run_short(self, u):
+    def _run_in_block(self, inputs, outputs):
+        """Append ``inputs`` (whole output steps) to the block in progress, one output each."""
+        forms, n_in, n = self._forms, self.n_inputs, self.n_states
+        block = self._block
+        start = n + self._filled * n_in
+        block[start:start + inputs.size] = inputs
+        first = self._filled // self.substeps
+        per_step = self.substeps * n_in
+        for row in range(outputs.shape[0]):
+            r = first + row
+            outputs[row] = block[:n + (r + 1) * per_step] @ forms.output_t[r]
+        self._filled += inputs.size // n_in
+        if self._filled == self.block_length * self.substeps:
+            anchor = block[:n] @ forms.transition_t + block[n:] @ forms.reachability_t
+            self._completed = block
+            self._start_block(anchor, last_step=None)
+            self._completed = block
+
+    def _run_whole_blocks(self, inputs, outputs):
         """
-        Step a short block (the live path: a few steps per sample) in lifted form.
+        Run whole blocks from a block boundary: the offline path, the same products stacked.
 
-        Two small matrix products instead of a Python loop over the steps, whose per-step
-        overhead dominates at this size. The state before the last step, needed only by a
-        parameter rebuild, is re-derived on demand from the block kept here.
+        Each ``(G, 1, K) @ (K, N)`` below is G matrix-vector products, bit-equal to the ones
+        :meth:`_run_in_block` makes one by one; only the state's hop from block to block is a
+        Python loop (one per ``block_length`` output steps).
         """
-        n = u.shape[0] // self.substeps
-        matrices = self._short_blocks.get(n)
-        if matrices is None:
-            matrices = self._short_blocks[n] = self._lifted_for(n)
-        toeplitz_t, observability_t, reachability_t, transition = matrices
-        flat = u.reshape(u.size)
-        x = self._x
-        forces = (x @ observability_t + flat @ toeplitz_t).reshape(n, self.n_outputs)
-        self._last_block = (x, u.copy())
-        self._x = transition @ x + flat @ reachability_t
-        self._x_prev = None
-        self._u_prev = u[-1].copy()
-        return forces
-
-    def _run_lifted(self, u):
-        toeplitz_t, observability_t, reachability_t, transition = self._lifted_matrices()
-        block = self.block_length
-        n_blocks = u.shape[0] // (block * self.substeps)
-        inputs = u.reshape(n_blocks, u.size // n_blocks)
-        driven = inputs @ reachability_t
-        starts = np.empty((n_blocks, self.n_states))
-        x = self._x
-        for i in range(n_blocks):
-            starts[i] = x
-            x = transition @ x + driven[i]
-        self._x = x
-        return (starts @ observability_t + inputs @ toeplitz_t).reshape(n_blocks * block,
-                                                                        self.n_outputs)
+        forms, n, per_step = self._forms, self.n_states, self.substeps * self.n_inputs
+        count = inputs.size // self._block_inputs
+        blocks = np.empty((count, 1, self._block_width))
+        blocks[:, 0, n:] = inputs.reshape(count, self._block_inputs)
+        driven = (blocks[:, :, n:] @ forms.reachability_t)[:, 0]
+        x = self._block[:n]
+        transition_t = forms.transition_t
+        for i in range(count):
+            blocks[i, 0, :n] = x
+            x = x @ transition_t + driven[i]
+        per_block = outputs.reshape(count, self.block_length, self.n_outputs)
+        for r in range(self.block_length):
+            per_block[:, r] = (blocks[:, :, :n + (r + 1) * per_step] @ forms.output_t[r])[:, 0]
+        self._start_block(x, last_step=None)
+        self._completed = blocks[-1, 0].copy()

@@ -6,14 +6,7 @@ recursion looks ``SPLINE_LAG_SAMPLES`` samples ahead (the engine's inherent late
 from a natural end at each segment, whose error has decayed after ``SPLINE_START_SAMPLES``.
 """
 
-import bisect
-
 import numpy as np
-
-#: Up to this many query positions are interpolated with scalar arithmetic: the live path asks
-#: for a few per sample, where numpy's per-call overhead costs more than the arithmetic.
-SCALAR_INTERPOLATION_MAX_POSITIONS = 8
-
 
 #: Samples of look-ahead of the moment recursion. Measured at 300 km/h, 1 kHz, 0.25 m spacing,
 #: 20 km of ORE low level: lag 0 leaves the force RMS up to 2 % high, lag 1 0.1 %, lag 2 equals
@@ -35,8 +28,12 @@ class ProfileWindow:
     ``SPLINE_LAG_SAMPLES + 1`` later samples exist, from the spline equations on that short
     look-ahead with a parabolic run-out, continuing from the frozen M_{i-1}. The spline
     equations' influence decays by 2 - sqrt(3) = 0.27 per sample, so the frozen moments equal the
-    global spline's to a fraction of a percent of the curvature. Each moment is computed by the
-    same scalar recursion whatever the batching, so results do not depend on how samples arrive.
+    global spline's to a fraction of a percent of the curvature.
+
+    Once both its moments are frozen, each interval gets its cubic in Horner form, and each
+    sample interval the leading axle's speed, so that an evaluation is one row lookup and a
+    few multiply-adds. Everything is elementwise arithmetic (and one scalar recurrence for the
+    moments), so every value is the same whether samples arrive one by one or in bulk.
 
     Storage is a pre-allocated buffer compacted when full, so the live path appends in O(1).
     """
@@ -52,6 +49,12 @@ class ProfileWindow:
         self._x = np.empty(self._capacity)
         self._z = np.empty(self._capacity)
         self._m = np.empty(self._capacity)
+        #: Per sample interval i: the leading axle's speed (x_{i+1} - x_i) / (t_{i+1} - t_i)
+        #: [m/ns].
+        self._speed = np.empty(self._capacity)
+        #: Per spline interval i: x_i, 1 / h_i and the cubic's coefficients a, b, c, d in
+        #: w = (x - x_i) / h_i, so z = a + w (b + w (c + w d)).
+        self._cubic = np.empty((self._capacity, 6))
         self._start = 0
         self._end = 0
         self._frozen_end = 0
@@ -85,34 +88,6 @@ class ProfileWindow:
         """Return n such that the intervals between samples 0..n-1 can be evaluated."""
         return self._frozen_end - self._start
 
-    def _interpolate_few(self, positions_m):
-        """Evaluate the same spline as :meth:`interpolate` with plain floats (live path)."""
-        return self.interpolate_positions(positions_m.ravel().tolist()).reshape(
-            positions_m.shape)
-
-    def interpolate_positions(self, positions, chainage=None):
-        """
-        Evaluate the spline at a list of chainages with plain floats [m], shape (n,).
-
-        ``chainage`` may pass ``chainage_m.tolist()`` when the caller has it already.
-        """
-        x = self.chainage_m.tolist() if chainage is None else chainage
-        z = self.z_m.tolist()
-        moments = self.moments.tolist()
-        top = len(moments) - 2
-        values = []
-        for position in positions:
-            index = min(max(bisect.bisect_right(x, position) - 1, 0), top)
-            x0 = x[index]
-            h = x[index + 1] - x0
-            weight_right = (position - x0) / h
-            weight_left = 1.0 - weight_right
-            values.append(weight_left * z[index] + weight_right * z[index + 1]
-                          + ((weight_left ** 3 - weight_left) * moments[index]
-                             + (weight_right ** 3 - weight_right) * moments[index + 1])
-                          * h * h / 6.0)
-        return np.array(values)
-
     def last_sample(self):
         """Return (stamp [ns], chainage [m]) of the newest sample, or None when empty."""
         if self._end == self._start:
@@ -124,9 +99,9 @@ class ProfileWindow:
             return
         held = self._end - self._start
         capacity = max(self._t.size, 2 * (held + count))
-        for name in ('_t', '_x', '_z', '_m'):
+        for name in ('_t', '_x', '_z', '_m', '_speed', '_cubic'):
             old = getattr(self, name)
-            new = np.empty(capacity, dtype=old.dtype)
+            new = np.empty((capacity,) + old.shape[1:], dtype=old.dtype)
             new[:held] = old[self._start:self._end]
             setattr(self, name, new)
         self._frozen_end -= self._start
@@ -134,13 +109,7 @@ class ProfileWindow:
 
     def append(self, stamp_ns, chainage_m, z_m):
         """Append one accepted sample and freeze what can be frozen."""
-        self._make_room(1)
-        end = self._end
-        self._t[end] = stamp_ns
-        self._x[end] = chainage_m
-        self._z[end] = z_m
-        self._end = end + 1
-        self._freeze_moments()
+        self.extend((stamp_ns,), (chainage_m,), (z_m,))
 
     def extend(self, stamps_ns, chainage_m, z_m):
         """Append accepted samples (already validated, increasing) and freeze what can be."""
@@ -151,6 +120,9 @@ class ProfileWindow:
         self._x[end:end + count] = chainage_m
         self._z[end:end + count] = z_m
         self._end = end + count
+        first = max(self._start, end - 1)
+        t, x = self._t[first:self._end], self._x[first:self._end]
+        self._speed[first:self._end - 1] = (x[1:] - x[:-1]) / (t[1:] - t[:-1])
         self._freeze_moments()
 
     def _freeze_moments(self):
@@ -162,27 +134,47 @@ class ProfileWindow:
             self._frozen_end = first
         if last < first:
             return
-        # Plain floats: per moment this is a handful of operations, where numpy calls would
-        # cost microseconds each on the live path.
-        x = self._x[first - 1:last + lag + 2].tolist()
-        z = self._z[first - 1:last + lag + 2].tolist()
-        h = [b - a for a, b in zip(x[:-1], x[1:])]
-        slope = [(zb - za) / step for za, zb, step in zip(z[:-1], z[1:], h)]
-        rhs = [6.0 * (b - a) for a, b in zip(slope[:-1], slope[1:])]
+        count = last - first + 1
+        x = self._x[first - 1:last + lag + 2]
+        z = self._z[first - 1:last + lag + 2]
+        h = x[1:] - x[:-1]
+        rhs = 6.0 * np.diff((z[1:] - z[:-1]) / h)
+        # Moment first + i from the spline equations on its look-ahead, swept back to it: the
+        # sweep is the same for every i, so it runs over all of them at once.
+        h_left, h_right = h[lag:lag + count], h[lag + 1:lag + 1 + count]
+        denominator = 2.0 * h_left + 3.0 * h_right
+        gain = -h_left / denominator
+        offset = rhs[lag:lag + count] / denominator
+        for step in range(lag, 0, -1):
+            h_left, h_right = h[step - 1:step - 1 + count], h[step:step + count]
+            denominator = 2.0 * (h_left + h_right) + h_right * gain
+            gain, offset = (-h_left / denominator,
+                            (rhs[step - 1:step - 1 + count] - h_right * offset) / denominator)
+        # The recurrence itself is sequential: plain floats, a multiply-add each.
         moments = self._m
         previous = float(moments[first - 1])
-        for i in range(last - first + 1):
-            # Local sample k = i + 1 + step uses h[k-1], h[k] and rhs[k-1].
-            k = i + 1 + lag
-            denominator = 2.0 * h[k - 1] + 3.0 * h[k]
-            gain = -h[k - 1] / denominator
-            offset = rhs[k - 1] / denominator
-            for k in range(i + lag, i, -1):
-                denominator = 2.0 * (h[k - 1] + h[k]) + h[k] * gain
-                gain, offset = -h[k - 1] / denominator, (rhs[k - 1] - h[k] * offset) / denominator
-            previous = gain * previous + offset
-            moments[first + i] = previous
+        for index, (g, o) in enumerate(zip(gain.tolist(), offset.tolist()), first):
+            previous = g * previous + o
+            moments[index] = previous
         self._frozen_end = last + 1
+        self._set_cubics(first - 1, last)
+
+    def _set_cubics(self, first, stop):
+        """Horner coefficients of the spline intervals first .. stop - 1 (both moments frozen)."""
+        x0, x1 = self._x[first:stop], self._x[first + 1:stop + 1]
+        z0, z1 = self._z[first:stop], self._z[first + 1:stop + 1]
+        h = x1 - x0
+        curvature = h * h / 6.0
+        m0 = self._m[first:stop] * curvature
+        m1 = self._m[first + 1:stop + 1] * curvature
+        # z = (1 - w) z0 + w z1 + ((1 - w)^3 - (1 - w)) m0 + (w^3 - w) m1, expanded in w.
+        cubic = self._cubic[first:stop]
+        cubic[:, 0] = x0
+        cubic[:, 1] = 1.0 / h
+        cubic[:, 2] = z0
+        cubic[:, 3] = (z1 - z0) - 2.0 * m0 - m1
+        cubic[:, 4] = 3.0 * m0
+        cubic[:, 5] = m1 - m0
 
     def drop_before(self, index):
         """Forget the samples before ``index`` (bounded memory)."""
@@ -190,9 +182,31 @@ class ProfileWindow:
             self._start = min(self._start + int(index), self._frozen_end)
 
     def front_chainage(self, times_ns, origin_ns):
-        """Chainage of the leading axle at times within the stamps [m]; times as offsets."""
-        stamps = (self.stamps_ns - origin_ns).astype(float)
-        return np.interp(times_ns.astype(float), stamps, self.chainage_m)
+        """
+        Chainage of the leading axle at times within the stamps [m], linear in time.
+
+        Parameters
+        ----------
+        times_ns : numpy.ndarray
+            Times as offsets from ``origin_ns`` [ns], int64, any shape.
+        origin_ns : int
+            The segment's origin stamp [ns].
+
+        Notes
+        -----
+        Elementwise arithmetic only, so a value is the same whether asked for alone or in an
+        array (the engine's live and offline paths rely on it).
+
+        """
+        stamps = self.stamps_ns
+        times = np.asarray(times_ns, dtype=np.int64) + origin_ns
+        # side='left': a time on a stamp belongs to the interval that ends there, so the
+        # answer does not depend on whether later samples have arrived yet.
+        index = np.searchsorted(stamps, times, side='left') - 1
+        np.minimum(index, stamps.size - 2, out=index)
+        np.maximum(index, 0, out=index)
+        index += self._start
+        return self._x[index] + (times - self._t[index]) * self._speed[index]
 
     def interpolate(self, positions_m):
         """
@@ -201,18 +215,21 @@ class ProfileWindow:
         Parameters
         ----------
         positions_m : numpy.ndarray
-            Query chainages [m], any shape, within [x_0, x_{usable_count - 1}].
+            Query chainages [m], any shape, within [x_0, x_{usable_count - 1}]; each row
+            sorted is fastest (the search starts from the previous hit).
+
+        Notes
+        -----
+        Elementwise arithmetic only (no BLAS, no ``pow``), so a value does not depend on the
+        array it is part of.
 
         """
-        if positions_m.size <= SCALAR_INTERPOLATION_MAX_POSITIONS:
-            return self._interpolate_few(positions_m)
-        x, z, moments = self.chainage_m, self.z_m, self.moments
-        index = np.clip(np.searchsorted(x, positions_m, side='right') - 1, 0,
-                        moments.size - 2)
-        x0, x1 = x[index], x[index + 1]
-        h = x1 - x0
-        weight_right = (positions_m - x0) / h
-        weight_left = 1.0 - weight_right
-        return (weight_left * z[index] + weight_right * z[index + 1]
-                + ((weight_left ** 3 - weight_left) * moments[index]
-                   + (weight_right ** 3 - weight_right) * moments[index + 1]) * h * h / 6.0)
+        # side='left': see front_chainage (a knot belongs to the interval that ends there).
+        index = np.searchsorted(self._x[self._start:self._frozen_end], positions_m,
+                                side='left') - 1
+        np.minimum(index, self.usable_count - 2, out=index)
+        np.maximum(index, 0, out=index)
+        index += self._start
+        cubic = self._cubic[index]
+        w = (positions_m - cubic[..., 0]) * cubic[..., 1]
+        return cubic[..., 2] + w * (cubic[..., 3] + w * (cubic[..., 4] + w * cubic[..., 5]))
