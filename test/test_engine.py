@@ -105,6 +105,29 @@ def test_streaming_spline_matches_global_cubic_spline():
     assert np.array_equal(window.interpolate(query[7:8]), window.interpolate(query)[7:8])
 
 
+def test_profile_window_is_the_same_however_samples_arrive():
+    """Moments, cubics and speeds: bulk, one by one and random chunks give the same bits."""
+    stamps, chainage, z = uniform_run(length_m=250.0, seed=4)
+    rng = np.random.default_rng(0)
+    chainage = chainage + rng.uniform(-0.05, 0.05, chainage.size)  # uneven spacing
+    bulk, single, chunks = ProfileWindow(), ProfileWindow(), ProfileWindow()
+    bulk.extend(stamps, chainage, z)
+    for index in range(stamps.size):
+        single.append(stamps[index], chainage[index], z[index])
+    start = 0
+    while start < stamps.size:
+        stop = start + int(rng.integers(1, 6))
+        chunks.extend(stamps[start:stop], chainage[start:stop], z[start:stop])
+        start = stop
+    for window in (single, chunks):
+        assert np.array_equal(window.moments, bulk.moments)
+        positions = np.linspace(chainage[0], chainage[bulk.usable_count - 1], 5000)
+        assert np.array_equal(window.interpolate(positions), bulk.interpolate(positions))
+        times = np.arange(0, int(stamps[-1] - stamps[0]), 777_777, dtype=np.int64)
+        assert np.array_equal(window.front_chainage(times, int(stamps[0])),
+                              bulk.front_chainage(times, int(stamps[0])))
+
+
 def test_batch_and_one_by_one_give_the_same_forces_and_stamps():
     stamps, chainage, z = uniform_run()
     batch = StreamingEngine(PARAMS).push(stamps, chainage, z)

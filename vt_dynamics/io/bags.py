@@ -31,6 +31,7 @@ from rosbags.typesys import get_typestore, Stores
 from vt_dynamics import contract
 from vt_dynamics.contract import FORCE_TYPE, IRREGULARITY_TYPE  # noqa: F401 (re-exported)
 from vt_dynamics.files import atomic_write
+from vt_dynamics.io.cdr import CdrError, decode_point_stamped_many
 
 IRREGULARITY_TOPIC = contract.BAG_IRREGULARITY_TOPIC
 FORCE_TOPICS = contract.BAG_FORCE_TOPICS
@@ -360,15 +361,17 @@ def read_irregularity(path, topic=IRREGULARITY_TOPIC):
         Missing/unreadable bag, topic missing or of another type, stamps going backwards.
 
     """
-    stamps, chainage, height = [], [], []
     with _Reading(path) as bag:
-        for _, _, message in bag.messages(bag.connections_of(topic, IRREGULARITY_TYPE)):
-            stamps.append(stamp_to_ns(message.header.stamp))
-            chainage.append(message.point.x)
-            height.append(message.point.z)
-    stamps_ns = np.asarray(stamps, dtype=np.int64)
+        # Raw bytes, decoded in bulk: rosbags' per-message deserialisation cost more than
+        # everything else that ``process`` does with a sample.
+        raw = [bytes(data) for _, _, data in bag.reader.messages(
+            connections=bag.connections_of(topic, IRREGULARITY_TYPE))]
+    try:
+        stamps_ns, chainage, height = decode_point_stamped_many(raw)
+    except CdrError as exc:
+        raise BagError(f'{topic} in {str(path)!r}: malformed message ({exc})') from None
     _check_increasing(topic, stamps_ns)
-    return stamps_ns, np.asarray(chainage, dtype=float), np.asarray(height, dtype=float)
+    return stamps_ns, chainage, height
 
 
 def read_forces(path, topics=FORCE_TOPICS):

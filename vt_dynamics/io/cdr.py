@@ -18,6 +18,8 @@ float64): accel.linear.z sits where wrench.force.z does, so one template serves 
 
 import struct
 
+import numpy as np
+
 from vt_dynamics.contract import CARBODY_FRAMES, NANOSECONDS_PER_SECOND
 
 _HEADER_SIZE = 4
@@ -65,6 +67,58 @@ def decode_point_stamped(data):
         raise CdrError(f'PointStamped too short ({len(data)} bytes)')
     x, y, z = _VECTOR[kind].unpack_from(data, _HEADER_SIZE + offset)
     return stamp_ns, x, y, z
+
+
+def decode_point_stamped_many(messages):
+    """
+    Read many serialised ``geometry_msgs/PointStamped`` into arrays, vectorised when it can.
+
+    Messages of one writer share their layout (the same frame id, hence length and offsets),
+    so they are read as one numpy array at fixed offsets; otherwise each is read by
+    :func:`decode_point_stamped`. Both give the same values.
+
+    Parameters
+    ----------
+    messages : sequence of bytes
+        The serialised messages.
+
+    Returns
+    -------
+    stamps_ns : numpy.ndarray
+        Header stamps [ns], int64, shape (n,).
+    x_m, z_m : numpy.ndarray
+        ``point.x`` and ``point.z`` [m], shape (n,).
+
+    Raises
+    ------
+    CdrError
+        A message too short or not CDR (the first such message).
+
+    """
+    count = len(messages)
+    if count == 0:
+        return np.empty(0, dtype=np.int64), np.empty(0), np.empty(0)
+    first = bytes(messages[0])
+    kind, _, offset = _header(first)
+    size = len(first)
+    prefix = first[:_HEADER_SIZE + offset]
+    if (kind == _LITTLE and size == _HEADER_SIZE + offset + 24
+            and all(len(message) == size for message in messages)):
+        table = np.frombuffer(b''.join(messages), dtype=np.uint8).reshape(count, size)
+        # The same encapsulation and frame id (length and text) in every message.
+        layout = np.frombuffer(prefix, dtype=np.uint8)
+        if (table[:, :4] == layout[:4]).all() and (
+                table[:, 12:len(prefix)] == layout[12:]).all():
+            stamp = np.ascontiguousarray(table[:, 4:12]).view('<i4')
+            seconds = stamp[:, 0].astype(np.int64)
+            nanoseconds = stamp[:, 1].view('<u4').astype(np.int64)
+            values = np.ascontiguousarray(table[:, len(prefix):]).view('<f8')
+            return (seconds * NANOSECONDS_PER_SECOND + nanoseconds, values[:, 0].copy(),
+                    values[:, 2].copy())
+    decoded = [decode_point_stamped(message) for message in messages]
+    return (np.array([row[0] for row in decoded], dtype=np.int64),
+            np.array([row[1] for row in decoded], dtype=float),
+            np.array([row[3] for row in decoded], dtype=float))
 
 
 def decode_wrench_force_z(data):

@@ -25,7 +25,7 @@ from vt_dynamics.model.engine import DEFAULT_SUBSTEPS, InputLimits, StreamingEng
 
 #: Samples per engine push: bounds memory of the intermediate arrays (about 5 kB per sample at
 #: 5 substeps) and paces progress; the outputs do not depend on it.
-PROCESS_CHUNK_SAMPLES = 10_000
+PROCESS_CHUNK_SAMPLES = 4096
 #: Output steps encoded per chunk when writing a force bag: bounds the encoded messages held.
 ENCODE_CHUNK_STEPS = 65_536
 

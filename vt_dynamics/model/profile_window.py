@@ -18,6 +18,54 @@ SPLINE_LAG_SAMPLES = 2
 SPLINE_START_SAMPLES = 4
 
 
+#: Up to this many new samples, moments or intervals are set up with plain floats instead of
+#: numpy (the live path brings one per message); the arithmetic, hence every bit, is the same.
+SCALAR_MAX_NEW = 2
+
+
+def _speed(t0_ns, x0_m, t1_ns, x1_m):
+    """Leading axle's speed over a sample interval [m/ns]; floats or arrays alike."""
+    return (x1_m - x0_m) / (t1_ns - t0_ns)
+
+
+def _pairs(values):
+    """(values[:-1], values[1:]) of a list."""
+    return values[:-1], values[1:]
+
+
+def _sweep(h_at, rhs_at, lag):
+    """
+    Gain and offset of a frozen moment: M_i = gain * M_(i-1) + offset.
+
+    The spline equations on the ``lag`` samples of look-ahead with a parabolic run-out, swept
+    back to sample i. ``h_at(k)`` and ``rhs_at(k)`` give the interval lengths and right-hand
+    sides k places after the moment's left neighbour: floats for one moment, array slices for
+    many; the same expressions either way, so the same bits.
+    """
+    denominator = 2.0 * h_at(lag) + 3.0 * h_at(lag + 1)
+    gain = -h_at(lag) / denominator
+    offset = rhs_at(lag) / denominator
+    for step in range(lag, 0, -1):
+        h_left, h_right = h_at(step - 1), h_at(step)
+        denominator = 2.0 * (h_left + h_right) + h_right * gain
+        gain, offset = -h_left / denominator, (rhs_at(step - 1) - h_right * offset) / denominator
+    return gain, offset
+
+
+def _cubic(x0, x1, z0, z1, moment0, moment1):
+    """
+    Horner form of a spline interval: (x0, 1 / h, a, b, c, d); floats or arrays alike.
+
+    z = (1 - w) z0 + w z1 + ((1 - w)^3 - (1 - w)) m0 + (w^3 - w) m1 with m = M h^2 / 6,
+    expanded in w = (x - x0) / h: z = a + w (b + w (c + w d)).
+    """
+    h = x1 - x0
+    curvature = h * h / 6.0
+    m0 = moment0 * curvature
+    m1 = moment1 * curvature
+    return x0, 1.0 / h, z0, (z1 - z0) - 2.0 * m0 - m1, 3.0 * m0, m1 - m0
+
+
 class ProfileWindow:
     """
     A bounded window of the recent profile samples with a streaming cubic-spline interpolant.
@@ -121,8 +169,13 @@ class ProfileWindow:
         self._z[end:end + count] = z_m
         self._end = end + count
         first = max(self._start, end - 1)
-        t, x = self._t[first:self._end], self._x[first:self._end]
-        self._speed[first:self._end - 1] = (x[1:] - x[:-1]) / (t[1:] - t[:-1])
+        if self._end - first <= SCALAR_MAX_NEW:
+            t, x = self._t[first:self._end].tolist(), self._x[first:self._end].tolist()
+            for i in range(len(t) - 1):
+                self._speed[first + i] = _speed(t[i], x[i], t[i + 1], x[i + 1])
+        else:
+            t, x = self._t[first:self._end], self._x[first:self._end]
+            self._speed[first:self._end - 1] = _speed(t[:-1], x[:-1], t[1:], x[1:])
         self._freeze_moments()
 
     def _freeze_moments(self):
@@ -137,44 +190,46 @@ class ProfileWindow:
         count = last - first + 1
         x = self._x[first - 1:last + lag + 2]
         z = self._z[first - 1:last + lag + 2]
-        h = x[1:] - x[:-1]
-        rhs = 6.0 * np.diff((z[1:] - z[:-1]) / h)
-        # Moment first + i from the spline equations on its look-ahead, swept back to it: the
-        # sweep is the same for every i, so it runs over all of them at once.
-        h_left, h_right = h[lag:lag + count], h[lag + 1:lag + 1 + count]
-        denominator = 2.0 * h_left + 3.0 * h_right
-        gain = -h_left / denominator
-        offset = rhs[lag:lag + count] / denominator
-        for step in range(lag, 0, -1):
-            h_left, h_right = h[step - 1:step - 1 + count], h[step:step + count]
-            denominator = 2.0 * (h_left + h_right) + h_right * gain
-            gain, offset = (-h_left / denominator,
-                            (rhs[step - 1:step - 1 + count] - h_right * offset) / denominator)
+        if count <= SCALAR_MAX_NEW:
+            # The live path (a moment per sample): the same arithmetic on plain floats, which
+            # is cheaper than numpy's per-call cost at this size and gives the same bits.
+            x, z = x.tolist(), z.tolist()
+            h = [b - a for a, b in zip(x[:-1], x[1:])]
+            rhs = [6.0 * (s1 - s0) for s0, s1 in zip(*_pairs(
+                [(zb - za) / step for za, zb, step in zip(z[:-1], z[1:], h)]))]
+            gains, offsets = [], []
+            for i in range(count):
+                gain, offset = _sweep(lambda k, i=i: h[i + k], lambda k, i=i: rhs[i + k], lag)
+                gains.append(gain)
+                offsets.append(offset)
+        else:
+            h = x[1:] - x[:-1]
+            rhs = 6.0 * np.diff((z[1:] - z[:-1]) / h)
+            gains, offsets = _sweep(lambda k: h[k:k + count], lambda k: rhs[k:k + count], lag)
+            gains, offsets = gains.tolist(), offsets.tolist()
         # The recurrence itself is sequential: plain floats, a multiply-add each.
         moments = self._m
         previous = float(moments[first - 1])
-        for index, (g, o) in enumerate(zip(gain.tolist(), offset.tolist()), first):
-            previous = g * previous + o
+        for index, (gain, offset) in enumerate(zip(gains, offsets), first):
+            previous = gain * previous + offset
             moments[index] = previous
         self._frozen_end = last + 1
         self._set_cubics(first - 1, last)
 
     def _set_cubics(self, first, stop):
         """Horner coefficients of the spline intervals first .. stop - 1 (both moments frozen)."""
-        x0, x1 = self._x[first:stop], self._x[first + 1:stop + 1]
-        z0, z1 = self._z[first:stop], self._z[first + 1:stop + 1]
-        h = x1 - x0
-        curvature = h * h / 6.0
-        m0 = self._m[first:stop] * curvature
-        m1 = self._m[first + 1:stop + 1] * curvature
-        # z = (1 - w) z0 + w z1 + ((1 - w)^3 - (1 - w)) m0 + (w^3 - w) m1, expanded in w.
+        if stop - first <= SCALAR_MAX_NEW:
+            x, z = self._x[first:stop + 1].tolist(), self._z[first:stop + 1].tolist()
+            m = self._m[first:stop + 1].tolist()
+            for i in range(stop - first):
+                self._cubic[first + i] = _cubic(x[i], x[i + 1], z[i], z[i + 1], m[i], m[i + 1])
+            return
         cubic = self._cubic[first:stop]
-        cubic[:, 0] = x0
-        cubic[:, 1] = 1.0 / h
-        cubic[:, 2] = z0
-        cubic[:, 3] = (z1 - z0) - 2.0 * m0 - m1
-        cubic[:, 4] = 3.0 * m0
-        cubic[:, 5] = m1 - m0
+        columns = _cubic(self._x[first:stop], self._x[first + 1:stop + 1], self._z[first:stop],
+                         self._z[first + 1:stop + 1], self._m[first:stop],
+                         self._m[first + 1:stop + 1])
+        for column, values in enumerate(columns):
+            cubic[:, column] = values
 
     def drop_before(self, index):
         """Forget the samples before ``index`` (bounded memory)."""
