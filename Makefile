@@ -9,7 +9,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
 export MPLBACKEND ?= Agg
 
-.PHONY: venv demo test test-busy test-all lint study validation bench clean
+.PHONY: venv demo test test-busy test-all lint study validation bench bench-compare clean
 
 venv: $(STAMP)
 
@@ -47,6 +47,11 @@ validation: $(STAMP)
 # Every benchmark; each writes its section of benchmarks/RESULTS.md (about 35 minutes).
 bench: $(STAMP)
 	for b in benchmarks/bench_*.py; do $(BIN)/python $$b || exit 1; done
+
+# The regression guard: this checkout against baseline commits in the same run (ratios).
+BASE ?= c9b4cb8 4a8d2db
+bench-compare: $(STAMP)
+	$(BIN)/python benchmarks/bench_compare.py $(foreach commit,$(BASE),--base $(commit)) $(ARGS)
 
 clean:
 	rm -rf build install log out .pytest_cache *.egg-info

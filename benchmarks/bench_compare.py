@@ -51,6 +51,9 @@ from vt_dynamics.testing.ros_env import isolated_ros_env, use_localhost_discover
 REPOSITORY = bench_lossless.REPOSITORY
 DRIVER = Path(__file__).resolve().parent / 'compare_driver.py'
 HEAD = 'this checkout'
+#: The release before the one-engine-path work, and the one before lossless flow control and
+#: substeps (the reference of issue 19's offline targets).
+DEFAULT_BASES = ('c9b4cb8', '4a8d2db')
 #: Real-time pace of the node figure.
 NODE_SPEED_MPS = 250.0 / 3.6
 
@@ -194,8 +197,9 @@ def table(medians, names, worse):
 def main(argv=None):
     """Extract the baselines, alternate the rounds, print and record the table."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
-    parser.add_argument('--base', action='append', required=True,
-                        help='baseline commit (repeatable)')
+    parser.add_argument('--base', action='append',
+                        help='baseline commit (repeatable; default: ' + ' '.join(DEFAULT_BASES)
+                        + ')')
     parser.add_argument('--rounds', type=int, default=3)
     parser.add_argument('--length-km', type=float, default=20.0)
     parser.add_argument('--speed-kmh', type=float, default=300.0)
@@ -205,6 +209,7 @@ def main(argv=None):
     parser.add_argument('--worse', type=float, default=1.3)
     parser.add_argument('--fail', action='store_true', help='exit 1 if a figure is WORSE')
     args = parser.parse_args(argv)
+    args.base = args.base or list(DEFAULT_BASES)
     use_localhost_discovery()
     with tempfile.TemporaryDirectory(prefix='bench-compare-') as tmp:
         folder = Path(tmp)

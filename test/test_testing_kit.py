@@ -61,8 +61,10 @@ def test_domain_range_parsing_and_exhaustion():
             domain_range(bad)
     # Bookkeeping only (no DDS on it): ids outside the range used by the ROS tests. Once all
     # are used, the least recently handed out comes back first.
-    assert [allocate_domain_id('100-101') for _ in range(2)] == [100, 101]
-    assert [allocate_domain_id('100-101') for _ in range(3)] == [100, 101, 100]
+    # The first id depends on the process id (sessions started together start apart).
+    first = [allocate_domain_id('100-101') for _ in range(2)]
+    assert sorted(first) == [100, 101]
+    assert [allocate_domain_id('100-101') for _ in range(3)] == first + first[:1]
 
 
 def test_ros_args_formatting():

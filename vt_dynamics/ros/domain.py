@@ -57,13 +57,17 @@ def allocate_domain_id(text=None):
     """
     Return a domain id from :func:`domain_range`, the least recently handed out one last.
 
-    Ids not yet returned in this process come first, in order; once all are used, the one
+    Ids not yet returned in this process come first, in order from a place in the range given
+    by the process id; once all are used, the one
     handed out longest ago is recycled (its test finished long before: a suite runs its tests
     one after another, and ROS allows only 102 domain ids).
     """
     ids = domain_range(text)
+    # Each process starts at its own place in the range (by pid), so that test sessions running
+    # at the same time without ranges of their own rarely meet on a domain.
+    start = os.getpid() % len(ids)
     with _lock:
-        for domain_id in ids:
+        for domain_id in list(ids[start:]) + list(ids[:start]):
             if domain_id not in _used_domain_ids:
                 _used_domain_ids[domain_id] = None
                 return domain_id
