@@ -7,7 +7,9 @@ falls on all of them alike; the table gives medians and the ratio of each baseli
 checkout (ratios, not absolute times: those drift on shared machines). Figures:
 
 1. ``process``: ``vt-dynamics process BAG OUT`` end to end, wall time and CPU [s] (each build
-   writes what it writes: older ones fewer topics; the topics column says how many).
+   writes what it writes: older ones fewer topics; the topics column says how many); and the
+   many-bag path's per-bag CPU with ``--summary-only`` (builds that have it), against which
+   the baselines' whole ``process`` CPU is set in the printed ratios.
 2. Engine: CPU per input sample of the default offline path [us], and of the live call
    (``push_sample``, one sample at a time) [us].
 3. Bag writer: messages written per CPU second.
@@ -59,7 +61,7 @@ NODE_SPEED_MPS = 250.0 / 3.6
 
 
 def make_bag(folder, length_km, speed_kmh):
-    """An ORE low profile at 0.25 m, stamped at constant speed, as a rosbag2 (mcap) bag."""
+    """Write an ORE low profile at 0.25 m, stamped at constant speed, as an mcap bag."""
     profile = synthesise_ore_profile(length_km * 1000.0 + 50.0, seed=1)
     chainage, z_m = profile.sample_uniform(0.25, length_km * 1000.0)
     stamps = 1_000_000_000_000 + np.round(chainage / (speed_kmh / 3.6) * 1e9).astype(np.int64)
@@ -133,12 +135,13 @@ def measure_round(builds, bag, folder, args):
     for name, tree in builds.items():
         engine = run_driver(tree, 'engine', bag)
         writer = run_driver(tree, 'writer', bag)
+        summary = run_driver(tree, 'summary', bag)
         wall_s, cpu_s, size = run_process(tree, bag, folder)
         entry = {'process_wall_s': wall_s, 'process_cpu_s': cpu_s,
                  'engine_us_per_sample': engine['engine_us_per_sample'],
                  'live_us_per_sample': engine['live_us_per_sample'],
                  'writer_messages_per_s': writer['messages_per_s'],
-                 'topics': writer['topics'], 'bag_mb': size / 1e6}
+                 'topics': writer['topics'], 'bag_mb': size / 1e6, **summary}
         if args.node:
             entry['node_cpu_percent'], entry['monitor_cpu_percent'] = node_cpu(
                 tree, args.node_duration, folder)
@@ -156,6 +159,7 @@ def measure_round(builds, bag, folder, args):
 ROWS = (
     ('process_wall_s', 'process, wall [s]', False),
     ('process_cpu_s', 'process, CPU [s]', False),
+    ('summary_cpu_s', 'summary-only per bag, CPU [s]', False),
     ('engine_us_per_sample', 'engine, offline [us/sample]', False),
     ('live_us_per_sample', 'engine, live call [us/sample]', False),
     ('writer_messages_per_s', 'bag writer [messages/CPU s]', True),
@@ -167,7 +171,7 @@ ROWS = (
 
 
 def table(medians, names, worse):
-    """The comparison table (Markdown) and the figures flagged worse than ``worse``."""
+    """Return the comparison as Markdown lines, and the figures flagged worse than ``worse``."""
     head = medians[HEAD]
     header = ['figure', HEAD] + [name for name in names if name != HEAD]
     lines = ['| ' + ' | '.join(header) + ' |', '|' + '---|' * len(header)]
@@ -191,6 +195,14 @@ def table(medians, names, worse):
                 flagged.append(f'WORSE: {label}: {head[key]:.4g} here, {value:.4g} in {name} '
                                f'({1.0 / gain:.2f}x worse)')
         lines.append('| ' + ' | '.join(cells) + ' |')
+    if 'summary_cpu_s' in head:
+        lines.append('')
+        for name in header[2:]:
+            base_cpu = medians.get(name, {}).get('process_cpu_s')
+            if base_cpu:
+                lines.append(f'summary-only per bag here ({head["summary_cpu_s"]:.3g} s CPU) '
+                             f"against {name}'s whole process ({base_cpu:.3g} s CPU): "
+                             f'{base_cpu / head["summary_cpu_s"]:.2f}x faster')
     return lines, flagged
 
 

@@ -2,7 +2,8 @@
 Benchmark the offline stepping engine against scipy.signal.dlsim on the same discrete system.
 
 Also the cost of the internal substeps (issue 12): the live path (``push_sample``, one ORE
-sample at a time, 250 km/h, 0.25 m, as the node) and the batch path (``push`` of a whole run)
+sample at a time, 250 km/h, 0.25 m, as the node) and the bulk call (``push`` of a whole run,
+as ``process``; the same bits)
 per output step at 1 kHz with the default substeps against substeps 1, interleaved in the same
 run; the live ratio projects the node's CPU from the last bench_lossless figure.
 

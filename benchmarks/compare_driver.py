@@ -13,6 +13,8 @@ Measures:
   sample; and the live call, ``push_sample`` one sample at a time over the first 20,000.
 - ``writer``: the output bag written from given outputs by that build's writer: CPU [s] and
   messages per CPU second (input copy plus every force and acceleration message it writes).
+- ``summary``: the many-bag path's per-bag work with ``--summary-only`` (read, engine,
+  summary, record; no force bag), CPU [s]; nothing for builds without it.
 """
 
 import json
@@ -65,7 +67,7 @@ def measure_engine(bag):
 
 
 def _write_old_layout(processing, bag, out_bag, stamps, forces):
-    """The writer of builds without ``write_force_bag`` (their ``process_bag`` body)."""
+    """Write as builds without ``write_force_bag`` did (their ``process_bag`` body)."""
     from vt_dynamics.io import bags
     with bags.BagWriter(out_bag) as writer:
         writer.add_topic(bags.IRREGULARITY_TOPIC, bags.IRREGULARITY_TYPE)
@@ -107,11 +109,30 @@ def measure_writer(bag):
             'messages_per_s': messages / cpu_s, 'bag_bytes': size_bytes}
 
 
+def measure_summary(bag):
+    """CPU of the many-bag path's per-bag work with ``--summary-only`` (builds that have it)."""
+    try:
+        from vt_dynamics.fleet.batch import FleetSettings, make_tasks, process_one
+        from vt_dynamics.model.parameters import VehicleTrackParameters
+        settings = FleetSettings(params=VehicleTrackParameters(), summary_only=True)
+    except (ImportError, TypeError):
+        return {}
+    with tempfile.TemporaryDirectory() as folder:
+        task = make_tasks([bag], folder, settings)[0]
+        started = time.process_time()
+        record = process_one(task)
+        cpu_s = time.process_time() - started
+    if record.get('status') != 'ok':
+        raise RuntimeError(f'summary-only failed: {record.get("error")}')
+    return {'summary_cpu_s': cpu_s}
+
+
 def main():
     """Run one measurement and print its JSON line."""
     tree, measure, bag = sys.argv[1:4]
     _import_from(tree)
-    result = {'engine': measure_engine, 'writer': measure_writer}[measure](bag)
+    result = {'engine': measure_engine, 'writer': measure_writer,
+              'summary': measure_summary}[measure](bag)
     print(json.dumps(result))
 
 

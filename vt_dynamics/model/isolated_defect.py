@@ -5,7 +5,7 @@ The P2 force is the wheel/rail force peak after a 100 Hz low-pass: the wheelset 
 track after a dipped joint. Three ways to get it, compared in ``test_isolated_defect`` and the
 study report:
 
-- :func:`engine_dip_forces`: the engine's live path (``push_sample``, one sample at a time),
+- :func:`engine_dip_forces`: the engine as the node calls it (``push_sample``, one at a time),
   the profile sampled at ``spacing_m`` and interpolated by the engine's spline;
 - :func:`reference_forces`: a stiff integration (``scipy.integrate.solve_ivp``, Radau, rtol
   1e-8 in the tests and the study: 1e-6 moves P2 by less than 1e-5) of the same continuous
@@ -137,7 +137,7 @@ def reference_forces(params, times_s, profile, speed_mps, front_start_m, kinks_m
 def engine_dip_forces(params, profile, speed_mps, spacing_m=FINE_SPACING_M,
                       length_m=RUN_LENGTH_M, rate_hz=1000.0, substeps=None):
     """
-    Run the engine's live path over a profile sampled every ``spacing_m`` from chainage 0.
+    Run the engine, one sample at a time, over a profile sampled every ``spacing_m`` from 0.
 
     One ``push_sample`` per sample, as the node does; the leading axle is at chainage 0 at
     stamp 0 and moves at ``speed_mps``.
@@ -204,7 +204,7 @@ def p2_of(forces_n, rate_hz, wheel=0):
 def compare_p2(params, kind='joint', speed_mps=250.0 / 3.6, substeps=None, rate_hz=1000.0,
                spacing_m=FINE_SPACING_M, reference=None, rtol=1e-8):
     """
-    Compute the leading wheel's P2 by the engine's live path and by the Radau reference.
+    Compute the leading wheel's P2 by the engine (as the node calls it) and by Radau.
 
     Both at the engine's output instants in :func:`defect_window`, through the same
     :func:`p2_lowpass`. ``reference`` (forces at those instants, from an earlier call at the

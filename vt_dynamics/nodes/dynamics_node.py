@@ -4,8 +4,9 @@ The live dynamics node: irregularity samples in, per-axle dynamic wheel forces o
 Topics, parameters, diagnostics keys, QoS and the service: README, "The live nodes: API",
 ``dynamics_node``; names from :mod:`vt_dynamics.contract`. This module is a thin rclpy adapter
 around :class:`vt_dynamics.model.engine.StreamingEngine`: every number it publishes comes from
-the engine fed sample by sample (its live path), so the node, ``vt-dynamics process`` and the
-tests agree bit for bit. Time follows the input stamps, never the wall clock.
+the engine, whose outputs do not depend on how the samples are grouped (one per message live,
+all that a wake-up took at once when the input is ahead), so the node, ``vt-dynamics process``
+and the tests agree bit for bit. Time follows the input stamps, never the wall clock.
 
 Input is taken in bulk with DDS sequence numbers (:mod:`vt_dynamics.nodes.streams`): samples
 lost in transport are counted (``input_lost``) and the engine re-synchronises after them.
@@ -218,32 +219,40 @@ class DynamicsNode(Node):
         if not self._input.wait(timeout_s):
             return 0
         taken = self._input.take(0, TAKE_BATCH)
+        samples = []  # decoded (stamp, chainage, z) since the last loss mark
         for data, lost_before in taken:
-            self._on_sample(data, lost_before)
-        if taken:
-            try:
-                self.rates.tick(len(taken), decode_point_stamped(taken[0][0])[0],
-                                decode_point_stamped(taken[-1][0])[0])
-            except CdrError:
-                pass  # counted as malformed by _on_sample
-        return len(taken)
-
-    def _on_sample(self, data, lost_before=0):
-        try:
             if lost_before:
-                self._note_input_lost(lost_before)
+                self._run_guarded(self._process_many, samples)
+                samples = []
+                self._run_guarded(self._note_input_lost, lost_before)
             try:
                 stamp_ns, chainage_m, _, z_up_m = decode_point_stamped(data)
             except CdrError as exc:
                 self.malformed_inputs += 1
                 self.get_logger().error(f'malformed input message dropped ({exc})',
                                         throttle_duration_sec=WARNING_INTERVAL_S)
-                return
-            self._process(stamp_ns, chainage_m, z_up_m)
+                continue
+            samples.append((stamp_ns, chainage_m, z_up_m))
+        if samples:
+            self.rates.tick(len(taken), samples[0][0], samples[-1][0])
+        self._run_guarded(self._process_many, samples)
+        return len(taken)
+
+    def _run_guarded(self, step, argument):
+        """Run ``step(argument)``; an unexpected error resets the engine (a state fault)."""
+        try:
+            step(argument)
         except Exception as exc:  # noqa: B902 - a callback must never take the node down
             self.engine.reset()
             self.state_faults += 1
             self.get_logger().error(f'sample processing failed ({exc!r}); engine reset')
+
+    def _process_many(self, samples):
+        """Feed consecutive samples to the engine in one push (the same bits as one by one)."""
+        if len(samples) == 1:
+            self._process(*samples[0])
+        elif samples:
+            self._process(*(list(column) for column in zip(*samples)))
 
     def _note_input_lost(self, lost):
         output = self.engine.mark_input_lost(lost)
@@ -256,9 +265,13 @@ class DynamicsNode(Node):
         self._waiting_logged = self._synchronised_logged = False
 
     def _process(self, stamp_ns, chainage_m, z_up_m):
+        """Push one sample (scalars) or consecutive samples (lists); publish what follows."""
         engine = self.engine
         self._last_input_monotonic_s = time.monotonic()
-        output = engine.push_sample(stamp_ns, chainage_m, z_up_m)
+        if isinstance(stamp_ns, list):
+            output = engine.push(stamp_ns, chainage_m, z_up_m)
+        else:
+            output = engine.push_sample(stamp_ns, chainage_m, z_up_m)
         for kind, _index, text in output.events:
             self._note_event(kind, text)
         if not engine.synchronised:
