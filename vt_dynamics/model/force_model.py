@@ -355,13 +355,12 @@ class DiscreteForceModel:
         self._filled += inputs.size // n_in
         if self._filled == self.block_length * self.substeps:
             anchor = block[:n] @ forms.transition_t + block[n:] @ forms.reachability_t
-            self._completed = block
             self._start_block(anchor, last_step=None)
             self._completed = block
 
     def _run_whole_blocks(self, inputs, outputs):
         """
-        Run whole blocks from a block boundary: the offline path, the same products stacked.
+        Run whole blocks from a block boundary: the same products as one by one, stacked.
 
         Each ``(G, 1, K) @ (K, N)`` below is G matrix-vector products, bit-equal to the ones
         :meth:`_run_in_block` makes one by one; only the state's hop from block to block is a
