@@ -22,9 +22,11 @@ from vt_dynamics.model.parameters import ParameterError
 #: How long one spin waits for work [s]; bounds the reaction time to a stop signal.
 SPIN_TIMEOUT_S = 0.1
 #: A node with a high-rate stream (``node.pump``) services its executor (timers, services,
-#: low-rate subscriptions) this often [s]: one ``spin_once(0)`` costs about 90 us here, so
-#: per wake-up it would cost more than the samples it interrupts.
-SERVICE_PERIOD_S = 0.02
+#: low-rate subscriptions) this often [s]: one ``spin_once(0)`` costs about 90-100 us here, so
+#: per wake-up it would cost more than the samples it interrupts. At 0.02 s (150 calls/s) the
+#: service slots were half of the force monitor's CPU at real time (py-spy); 0.05 s keeps a
+#: parameter change or service call answered within a twentieth of a second.
+SERVICE_PERIOD_S = 0.05
 #: ``spin_once(0)`` calls per service slot: each runs at most one ready callback.
 SERVICE_CALLS = 3
 
