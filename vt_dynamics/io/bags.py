@@ -31,6 +31,8 @@ from rosbags.typesys import get_typestore, Stores
 from vt_dynamics import contract
 from vt_dynamics.contract import FORCE_TYPE, IRREGULARITY_TYPE  # noqa: F401 (re-exported)
 from vt_dynamics.files import atomic_write
+from vt_dynamics.io import mcap_batch
+from vt_dynamics.io.cdr import encode_wrench_stamped_array
 
 IRREGULARITY_TOPIC = contract.BAG_IRREGULARITY_TOPIC
 FORCE_TOPICS = contract.BAG_FORCE_TOPICS
@@ -140,6 +142,16 @@ class BagWriter:
     def write_raw(self, topic, stamp_ns, data):
         """Write serialized CDR ``data`` (bytes) at bag time ``stamp_ns`` [ns]."""
         self._writer.write(self._connections[topic], int(stamp_ns), data)
+
+    def write_columns(self, topics, stamps_ns, columns):
+        """
+        Write row i of each ``columns[j]`` (uint8, shape (n, size_j)) on ``topics[j]``.
+
+        At bag time ``stamps_ns[i]`` [ns]: the bag of :meth:`write_raw` called row by row,
+        the topics in order; built with numpy for mcap (:mod:`vt_dynamics.io.mcap_batch`).
+        """
+        mcap_batch.write_interleaved(self._writer, [self._connections[t] for t in topics],
+                                     stamps_ns, columns)
 
     def write(self, topic, stamp_ns, message, msgtype=None):
         """Serialize a typestore ``message`` and write it on ``topic`` at ``stamp_ns`` [ns]."""
@@ -251,19 +263,11 @@ def write_forces(bag, stamps_ns, forces_n, topics=FORCE_TOPICS):
     if forces_n.shape != (len(stamps_ns), len(topics)):
         raise BagError(
             f'forces_n has shape {forces_n.shape!r}, expected {(len(stamps_ns), len(topics))!r}')
-    types = typestore().types
-    wrench_stamped, header = types[FORCE_TYPE], types['std_msgs/msg/Header']
-    wrench, vector = types['geometry_msgs/msg/Wrench'], types['geometry_msgs/msg/Vector3']
     for topic in topics:
         bag.add_topic(topic, FORCE_TYPE)
-    zero = vector(x=0.0, y=0.0, z=0.0)
-    for row, stamp_ns in enumerate(stamps_ns.tolist()):
-        for column, topic in enumerate(topics):
-            message = wrench_stamped(
-                header=header(stamp=_ns_to_time(stamp_ns), frame_id=f'axle_{column + 1}'),
-                wrench=wrench(force=vector(x=0.0, y=0.0, z=float(forces_n[row, column])),
-                              torque=zero))
-            bag.write_raw(topic, stamp_ns, bytes(typestore().serialize_cdr(message, FORCE_TYPE)))
+    bag.write_columns(topics, stamps_ns, [
+        encode_wrench_stamped_array(stamps_ns, forces_n[:, column], f'axle_{column + 1}')
+        for column in range(len(topics))])
 
 
 class _Reading:

@@ -1,5 +1,5 @@
 """
-Fixed-layout CDR codecs for the two high-rate message types (pure Python, no ROS imports).
+Fixed-layout CDR codecs for the two high-rate message types (no ROS imports).
 
 Decoding a ``raw=True`` subscription's bytes at fixed offsets costs a fraction of a typed
 rclpy callback (which builds a Python message object per sample), and publishing a
@@ -13,10 +13,14 @@ writes on x86.
 PointStamped: header.stamp (int32 sec, uint32 nanosec), header.frame_id (uint32 length
 incl. NUL, bytes), point (3 x float64, aligned to 8). WrenchStamped: the same header, then
 force and torque (6 x float64). AccelStamped has the same layout (linear and angular, 6 x
-float64): accel.linear.z sits where wrench.force.z does, so one template serves both.
+float64): accel.linear.z sits where wrench.force.z does, so one encoder serves both:
+:func:`encode_wrench_stamped_array` writes a whole series at once (the bag writer), and
+:class:`WrenchTemplate` patches one message (the live node) in a buffer built by it.
 """
 
 import struct
+
+import numpy as np
 
 from vt_dynamics.contract import CARBODY_FRAMES, NANOSECONDS_PER_SECOND
 
@@ -83,9 +87,77 @@ def decode_wrench_force_z(data):
     return stamp_ns, _DOUBLE[kind].unpack_from(data, _HEADER_SIZE + offset + 16)[0]
 
 
+def wrench_stamped_layout(frame_id):
+    """
+    Return (message size, offset of ``wrench.force.z``) [bytes] of a WrenchStamped.
+
+    The same for an AccelStamped (``accel.linear.z``). The frame id's length (with its NUL)
+    follows the stamp; the six float64 start at the next multiple of 8 after the
+    encapsulation header.
+    """
+    name_length = len(frame_id.encode('utf-8')) + 1
+    floats_at = _HEADER_SIZE + ((12 + name_length + 7) & ~7)
+    return floats_at + 48, floats_at + 16
+
+
+def encode_wrench_stamped_array(stamps_ns, force_z_n, frame_id):
+    """
+    Serialise WrenchStamped messages (only ``force.z`` non-zero) to CDR, vectorised.
+
+    One Python call for the whole series: a serialiser object per message costs
+    microseconds each, which dominates long routes. The bytes are those of the rosbags
+    serialiser (little-endian, zero padding; checked in the tests). An AccelStamped with only
+    ``accel.linear.z`` non-zero has the same bytes (:func:`encode_accel_stamped_array`).
+
+    Parameters
+    ----------
+    stamps_ns : array_like of int
+        Header stamps [ns], shape (n,), >= 0.
+    force_z_n : array_like of float
+        ``wrench.force.z`` [N], shape (n,).
+    frame_id : str
+        ``header.frame_id``.
+
+    Returns
+    -------
+    numpy.ndarray of uint8
+        Shape (n, size): row i is message i (``size`` from :func:`wrench_stamped_layout`).
+
+    """
+    stamps = np.asarray(stamps_ns, dtype=np.int64)
+    count = stamps.shape[0]
+    size, force_z_at = wrench_stamped_layout(frame_id)
+    name = frame_id.encode('utf-8') + b'\x00'
+    prefix = (_LITTLE + b'\x00\x00' + bytes(8) + struct.pack('<I', len(name)) + name)
+    template = np.zeros(size, dtype=np.uint8)
+    template[:len(prefix)] = np.frombuffer(prefix, dtype=np.uint8)
+    buffer = np.empty((count, size), dtype=np.uint8)
+    buffer[:] = template
+    seconds, nanoseconds = np.divmod(stamps, NANOSECONDS_PER_SECOND)
+    buffer[:, 4:8] = seconds.astype('<i4').view(np.uint8).reshape(count, 4)
+    buffer[:, 8:12] = nanoseconds.astype('<u4').view(np.uint8).reshape(count, 4)
+    values = np.ascontiguousarray(force_z_n, dtype='<f8')
+    buffer[:, force_z_at:force_z_at + 8] = values.view(np.uint8).reshape(count, 8)
+    return buffer
+
+
+def encode_accel_stamped_array(stamps_ns, linear_z_mps2, frame_id):
+    """
+    Serialise AccelStamped messages (only ``accel.linear.z`` [m/s^2] non-zero), vectorised.
+
+    ``geometry_msgs/Accel`` (linear, angular) has the layout of ``Wrench`` (force, torque):
+    the bytes are those of :func:`encode_wrench_stamped_array` with linear.z for force.z.
+    """
+    return encode_wrench_stamped_array(stamps_ns, linear_z_mps2, frame_id)
+
+
 class WrenchTemplate:
     """
     A serialised ``WrenchStamped`` with a fixed ``frame_id``; stamp and force.z patched in.
+
+    The buffer is one message of :func:`encode_wrench_stamped_array`, so the live node and
+    the bags share the bytes; :meth:`encode` patches the two fields per message because a
+    numpy call per message would cost more than the ``struct`` packing.
 
     Parameters
     ----------
@@ -95,12 +167,8 @@ class WrenchTemplate:
     """
 
     def __init__(self, frame_id):
-        name = frame_id.encode('utf-8') + b'\x00'
-        body = bytearray(_STAMP_LE.pack(0, 0) + struct.pack('<I', len(name)) + name)
-        body.extend(bytes(-len(body) % 8))
-        self._force_z_offset = _HEADER_SIZE + len(body) + 16
-        body.extend(bytes(48))
-        self.buffer = bytearray(_LITTLE + b'\x00\x00') + body
+        self._force_z_offset = wrench_stamped_layout(frame_id)[1]
+        self.buffer = bytearray(encode_wrench_stamped_array([0], [0.0], frame_id).tobytes())
 
     def encode(self, stamp_ns, force_z_n):
         """Return the message bytes for this stamp [ns] and force [N] (a new bytes object)."""

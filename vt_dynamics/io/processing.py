@@ -15,12 +15,12 @@ import time
 import numpy as np
 
 from vt_dynamics import contract
-from vt_dynamics.contract import NANOSECONDS_PER_SECOND
 from vt_dynamics.files import atomic_output
 from vt_dynamics.io.bags import ACCELERATION_TOPICS, BagError, BagWriter, FORCE_TOPICS
 from vt_dynamics.io.bags import FORCE_TYPE
 from vt_dynamics.io.bags import IRREGULARITY_TOPIC, IRREGULARITY_TYPE, iter_raw_messages
 from vt_dynamics.io.bags import read_irregularity
+from vt_dynamics.io.cdr import encode_accel_stamped_array, encode_wrench_stamped_array
 from vt_dynamics.model.engine import DEFAULT_SUBSTEPS, InputLimits, StreamingEngine
 
 #: Samples per engine push: bounds memory of the intermediate arrays and paces progress.
@@ -28,18 +28,13 @@ PROCESS_CHUNK_SAMPLES = 50_000
 #: Output steps encoded per chunk when writing a force bag: bounds the encoded messages held.
 ENCODE_CHUNK_STEPS = 65_536
 
-_ENCAPSULATION_LE = b'\x00\x01\x00\x00'
-
 
 def encode_wrench_stamped(stamps_ns, force_z_n, frame_id):
     """
-    Serialise WrenchStamped messages (only force.z non-zero) to CDR, vectorised.
+    Serialise WrenchStamped messages (only force.z non-zero) to CDR, one bytes object each.
 
-    The layout is fixed by the message definition: encapsulation header, stamp (int32 sec,
-    uint32 nanosec), frame_id (uint32 length with the terminating NUL, characters, padding to
-    8-byte alignment), then six float64. Going through a serialiser object per message costs
-    microseconds each, which dominates long routes; the tests check this against the rosbags
-    serialiser by value.
+    The bytes of :func:`vt_dynamics.io.cdr.encode_wrench_stamped_array` (the one encoder),
+    split per message for callers that take messages one at a time.
 
     Parameters
     ----------
@@ -56,30 +51,14 @@ def encode_wrench_stamped(stamps_ns, force_z_n, frame_id):
         One serialised message per stamp.
 
     """
-    name = frame_id.encode() + b'\x00'
-    body_offset = 12 + len(name)
-    padding = (-body_offset) % 8
-    size = 4 + body_offset + padding + 48
-    count = len(stamps_ns)
-    buffer = np.zeros((count, size), dtype=np.uint8)
-    buffer[:, :4] = np.frombuffer(_ENCAPSULATION_LE, dtype=np.uint8)
-    stamps = np.asarray(stamps_ns, dtype=np.int64)
-    seconds, nanoseconds = np.divmod(stamps, NANOSECONDS_PER_SECOND)
-    buffer[:, 4:8] = seconds.astype('<i4').view(np.uint8).reshape(count, 4)
-    buffer[:, 8:12] = nanoseconds.astype('<u4').view(np.uint8).reshape(count, 4)
-    buffer[:, 12:16] = np.frombuffer(np.array([len(name)], dtype='<u4').tobytes(), np.uint8)
-    buffer[:, 16:16 + len(name)] = np.frombuffer(name, dtype=np.uint8)
-    start = 4 + body_offset + padding
-    floats = np.zeros((count, 6), dtype='<f8')
-    floats[:, 2] = force_z_n
-    buffer[:, start:] = floats.view(np.uint8).reshape(count, 48)
-    raw = buffer.tobytes()
-    return [raw[i * size:(i + 1) * size] for i in range(count)]
+    buffer = encode_wrench_stamped_array(stamps_ns, force_z_n, frame_id)
+    raw, size = buffer.tobytes(), buffer.shape[1]
+    return [raw[i * size:(i + 1) * size] for i in range(buffer.shape[0])]
 
 
 def encode_accel_stamped(stamps_ns, linear_z_mps2, frame_id):
     """
-    Serialise AccelStamped messages (only accel.linear.z non-zero) to CDR, vectorised.
+    Serialise AccelStamped messages (only accel.linear.z non-zero) to CDR, one bytes each.
 
     ``geometry_msgs/Accel`` (linear, angular) has the layout of ``Wrench`` (force, torque):
     the bytes are those of :func:`encode_wrench_stamped` with linear.z in place of force.z.
@@ -270,28 +249,62 @@ def process_bag(in_bag, out_bag, params, rate_hz=1000.0, topic=IRREGULARITY_TOPI
 
 def write_force_bag(in_bag, out_bag, forces_stamps, forces, accelerations,
                     topic=IRREGULARITY_TOPIC, storage='mcap', overwrite=False):
-    """Write the input's ``topic`` messages, the force and the acceleration topics."""
+    """
+    Write the input's ``topic`` messages, the force and the acceleration topics.
+
+    The input messages come first, at their bag times; then per output step the four force
+    and the three acceleration messages, in that order. Messages are handed to the writer as
+    numpy arrays (:meth:`BagWriter.write_columns`), which builds the mcap chunks without a
+    Python call per message; the file is the one per-message writes give.
+
+    Parameters
+    ----------
+    in_bag, out_bag : str or pathlib.Path
+        Input bag; output bag folder (written atomically).
+    forces_stamps : numpy.ndarray
+        Output stamps [ns], shape (m,).
+    forces, accelerations : numpy.ndarray
+        Delta Q_1..4 [N], shape (m, 4); carbody accelerations [m/s^2, up], shape (m, 3).
+    topic : str
+        Input topic copied.
+    storage : str
+        ``'mcap'`` or ``'sqlite3'`` (per-message path).
+    overwrite : bool
+        Replace an existing ``out_bag``.
+
+    """
     with BagWriter(out_bag, storage=storage, overwrite=overwrite) as bag:
         bag.add_topic(topic, IRREGULARITY_TYPE)
-        for _, _, bag_time_ns, data in iter_raw_messages(in_bag, topics=[topic]):
-            bag.write_raw(topic, bag_time_ns, data)
-        for axle, force_topic in enumerate(FORCE_TOPICS):
+        _copy_messages(bag, in_bag, topic)
+        topics = FORCE_TOPICS + ACCELERATION_TOPICS
+        for force_topic in FORCE_TOPICS:
             bag.add_topic(force_topic, FORCE_TYPE)
-        # Encoded a chunk at a time: the messages of a whole 100 km route as bytes objects
-        # would take about 0.6 GB; the bag's bytes and order are the same either way.
         for acceleration_topic in ACCELERATION_TOPICS:
             bag.add_topic(acceleration_topic, contract.ACCELERATION_TYPE)
-        topics = FORCE_TOPICS + ACCELERATION_TOPICS
+        # A chunk of steps at a time: the encoded records of a whole 100 km route would take
+        # about 0.9 GB; the bag's bytes and order are the same either way.
         for start in range(0, len(forces_stamps), ENCODE_CHUNK_STEPS):
             stamps = forces_stamps[start:start + ENCODE_CHUNK_STEPS]
             rows = slice(start, start + stamps.size)
-            encoded = [encode_wrench_stamped(stamps, forces[rows, axle], f'axle_{axle + 1}')
-                       for axle in range(4)]
-            encoded += [encode_accel_stamped(stamps, accelerations[rows, point], frame)
+            columns = [encode_wrench_stamped_array(stamps, forces[rows, axle], frame)
+                       for axle, frame in enumerate(contract.AXLE_FRAMES)]
+            columns += [encode_accel_stamped_array(stamps, accelerations[rows, point], frame)
                         for point, frame in enumerate(contract.CARBODY_FRAMES)]
-            for row, stamp_ns in enumerate(stamps.tolist()):
-                for column, output_topic in enumerate(topics):
-                    bag.write_raw(output_topic, stamp_ns, encoded[column][row])
+            bag.write_columns(topics, stamps, columns)
+
+
+def _copy_messages(bag, in_bag, topic):
+    """Copy ``topic``'s messages of ``in_bag`` at their bag times, in one batch if same-size."""
+    times, messages = [], []
+    for _, _, bag_time_ns, data in iter_raw_messages(in_bag, topics=[topic]):
+        times.append(bag_time_ns)
+        messages.append(data)
+    if messages and all(len(data) == len(messages[0]) for data in messages):
+        column = np.frombuffer(b''.join(messages), dtype=np.uint8).reshape(len(messages), -1)
+        bag.write_columns([topic], times, [column])
+        return
+    for bag_time_ns, data in zip(times, messages):
+        bag.write_raw(topic, bag_time_ns, data)
 
 
 def write_forces_csv(path, stamps_ns, forces_n):

@@ -1,0 +1,232 @@
+"""
+Many fixed-size messages into a rosbags mcap bag at once: records and chunks built with numpy.
+
+rosbags' ``McapWriter.write`` costs about 5 us per message (a ``BytesIO`` and five small writes
+per record, a tuple per message index entry): 190,000 messages/s, far below the disk. When the
+messages of a topic all have the same size (the wheel forces and accelerations: only the stamp
+and one float differ), every record's place is known in advance, so the records, the chunk
+boundaries and the message indexes are computed with numpy and written one chunk per call.
+
+The file is the one rosbags writes for the same sequence of ``write`` calls, byte for byte:
+the same message records in the same order, each chunk closed after the message that takes it
+past 1 MiB, the same message index and chunk index records, CRC fields 0 ("not computed") and
+no compression, as rosbags does for the project's bags. The writer's counters (messages per
+channel, first and last time) are updated as ``write`` would, so rosbags' own ``close()``
+writes the summary (schemas, channels, chunk indexes, statistics) and ``metadata.yaml``; the
+tests compare the files with those of the per-message path.
+"""
+
+from collections import defaultdict
+from io import BytesIO
+
+import numpy as np
+from rosbags.rosbag2.enums import CompressionMode
+from rosbags.rosbag2.storage_mcap import McapWriter, PendingChunk
+
+#: rosbags closes a chunk as soon as its records exceed this size [bytes].
+CHUNK_LIMIT_BYTES = 2**20
+#: A message record without its data: opcode, record length, channel id, sequence, log time,
+#: publish time [bytes].
+MESSAGE_RECORD_OVERHEAD = 1 + 8 + 2 + 4 + 8 + 8
+_OP_MESSAGE, _OP_CHUNK, _OP_MESSAGE_INDEX = 0x05, 0x06, 0x07
+_EMPTY_START, _EMPTY_END = 2**63 - 1, 0
+
+
+def supports(writer):
+    """Return whether :func:`write_interleaved` can write to this open rosbags ``Writer``."""
+    return (isinstance(writer.storage, McapWriter) and writer.storage.compression == ''
+            and writer.compression_mode == CompressionMode.NONE)
+
+
+def _u64(value):
+    return int(value).to_bytes(8, 'little')
+
+
+def _records(connections, stamps, columns):
+    """Return the message records of all rows as one (rows, row bytes) uint8 array."""
+    rows = stamps.shape[0]
+    sizes = [MESSAGE_RECORD_OVERHEAD + column.shape[1] for column in columns]
+    template = b''.join(
+        bytes([_OP_MESSAGE]) + _u64(size - 9) + connection.id.to_bytes(2, 'little')
+        + bytes(4 + 16 + size - MESSAGE_RECORD_OVERHEAD)
+        for connection, size in zip(connections, sizes))
+    records = np.empty((rows, len(template)), dtype=np.uint8)
+    records[:] = np.frombuffer(template, dtype=np.uint8)
+    stamp_bytes = stamps.astype('<u8').view(np.uint8).reshape(rows, 8)
+    at = 0
+    for column, size in zip(columns, sizes):
+        # Log time and publish time are both the stamp, as rosbags writes them.
+        records[:, at + 15:at + 23] = stamp_bytes
+        records[:, at + 23:at + 31] = stamp_bytes
+        records[:, at + 31:at + size] = column
+        at += size
+    return records, np.cumsum([0] + sizes)
+
+
+def write_interleaved(writer, connections, stamps_ns, columns):
+    """
+    Write ``columns[j][i]`` on ``connections[j]`` at bag time ``stamps_ns[i]``, row by row.
+
+    The same file as ``for i: for j: writer.write(connections[j], stamps_ns[i],
+    columns[j][i].tobytes())`` (rows in order, within a row the columns in order), a pending
+    chunk before and after included, so per-message writes may precede and follow.
+
+    Parameters
+    ----------
+    writer : rosbags.rosbag2.Writer
+        Open writer. With mcap storage and no compression (:func:`supports`) the batch path;
+        otherwise (sqlite3) one ``writer.write`` per message.
+    connections : sequence of rosbags.interfaces.Connection
+        One per column, distinct, added to ``writer``.
+    stamps_ns : array_like of int
+        Bag (log and publish) time per row [ns], shape (n,), >= 0.
+    columns : sequence of numpy.ndarray of uint8
+        Serialised messages, shape (n, size_j) each: row i is the message of row i.
+
+    """
+    stamps = np.asarray(stamps_ns, dtype=np.int64)
+    columns = [np.asarray(column, dtype=np.uint8) for column in columns]
+    if not supports(writer):
+        # sqlite3 (or a compressing writer): one call per message, as before.
+        for row, stamp_ns in enumerate(stamps.tolist()):
+            for connection, column in zip(connections, columns):
+                writer.write(connection, stamp_ns, column[row].tobytes())
+        return
+    if len({connection.id for connection in connections}) != len(connections) or \
+            len(columns) != len(connections):
+        raise ValueError('one distinct connection per column is needed')
+    if any(connection not in writer.connections for connection in connections):
+        raise ValueError('a connection is not one of this writer\'s')
+    if any(column.ndim != 2 or column.shape[0] != stamps.shape[0] for column in columns):
+        raise ValueError(f'columns must have shape ({stamps.shape[0]}, size)')
+    if not stamps.size or not columns:
+        return
+    if stamps.min() < 0:
+        raise ValueError('bag times must be >= 0 ns')
+    records, bounds = _records(connections, stamps, columns)
+    _Batch(writer.storage, connections, stamps, records, bounds).write()
+    storage = writer.storage
+    for connection in connections:
+        writer.counts[connection.id] += stamps.size
+        storage.channel_stats[connection.id] += stamps.size
+    first, last = int(stamps.min()), int(stamps.max())
+    writer.min_timestamp = min(writer.min_timestamp, first)
+    writer.max_timestamp = max(writer.max_timestamp, last)
+    storage.message_start_time = min(storage.message_start_time, first)
+    storage.message_end_time = max(storage.message_end_time, last)
+
+
+class _Batch:
+    """The rows of one :func:`write_interleaved` call, cut into chunks as rosbags cuts them."""
+
+    def __init__(self, storage, connections, stamps, records, bounds):
+        self.storage, self.connections, self.stamps = storage, connections, stamps
+        self.flat = records.reshape(-1)
+        self.row_bytes = records.shape[1]
+        #: Start of each column's record within a row, and the row's size [bytes].
+        self.bounds = bounds
+        self.columns = len(connections)
+        self.messages = stamps.size * self.columns
+
+    def _end_of(self, message):
+        row, column = divmod(message, self.columns)
+        return row * self.row_bytes + int(self.bounds[column + 1])
+
+    def _first_ending_after(self, position):
+        """Index of the first message whose record ends after byte ``position`` of the batch."""
+        row, rest = divmod(position, self.row_bytes)
+        column = int(np.searchsorted(self.bounds[1:], rest, side='right'))
+        return row * self.columns + column
+
+    def write(self):
+        message, position = 0, 0
+        while message < self.messages:
+            pending = self.storage.chunk
+            held = pending.bio.tell()
+            # rosbags checks the size after each message: the chunk closes with the first
+            # message whose record ends past the limit.
+            last = self._first_ending_after(position + CHUNK_LIMIT_BYTES - held)
+            if last >= self.messages:
+                self._keep_pending(message, position)
+                return
+            end = self._end_of(last)
+            self._close_chunk(message, last, position, end)
+            message, position = last + 1, end
+
+    def _entries(self, first, last, position, held):
+        """Yield (column, index entries) of messages first..last, in order of appearance."""
+        found = []
+        for column in range(self.columns):
+            row_first = -(-(first - column) // self.columns)
+            row_last = (last - column) // self.columns
+            if row_last >= row_first:
+                rows = np.arange(row_first, row_last + 1)
+                entries = np.empty((rows.size, 2), dtype='<u8')
+                entries[:, 0] = self.stamps[rows]
+                entries[:, 1] = rows * self.row_bytes + (int(self.bounds[column]) + held
+                                                         - position)
+                found.append((row_first * self.columns + column, column, entries))
+        return [(column, entries) for _, column, entries in sorted(found)]
+
+    def _times(self, first, last, pending):
+        stamps = self.stamps[first // self.columns:last // self.columns + 1]
+        return (min(pending.message_start_time, int(stamps.min())),
+                max(pending.message_end_time, int(stamps.max())))
+
+    def _indexes(self, first, last, position, pending):
+        """Return {channel id: index entries} in rosbags' order: pending channels first."""
+        held = pending.bio.tell()
+        indexes = {cid: np.array(entries, dtype='<u8').reshape(-1, 2)
+                   for cid, entries in pending.msgs.items()}
+        for column, entries in self._entries(first, last, position, held):
+            cid = self.connections[column].id
+            indexes[cid] = np.concatenate([indexes[cid], entries]) if cid in indexes \
+                else entries
+        return indexes
+
+    def _close_chunk(self, first, last, position, end):
+        """Write messages first..last (bytes position..end) and the pending chunk as a chunk."""
+        storage, pending = self.storage, self.storage.chunk
+        start_time, end_time = self._times(first, last, pending)
+        held = pending.bio.getbuffer()
+        size = len(held) + end - position
+        compression = storage.compression.encode()
+        head = (bytes([_OP_CHUNK])
+                + _u64(8 + 8 + 8 + 4 + 4 + len(compression) + 8 + size)
+                + _u64(start_time) + _u64(end_time) + _u64(size) + bytes(4)
+                + len(compression).to_bytes(4, 'little') + compression + _u64(size))
+        indexes = self._indexes(first, last, position, pending)
+        bio = storage.bio
+        chunk_start = bio.tell()
+        bio.write(head)
+        bio.write(held)
+        bio.write(memoryview(self.flat)[position:end])
+        chunk_end = bio.tell()
+        del held  # a BytesIO cannot be replaced while its buffer is exported
+        offsets = []
+        for cid, entries in indexes.items():
+            offsets.append((cid, bio.tell()))
+            bio.write(bytes([_OP_MESSAGE_INDEX]) + _u64(2 + 4 + entries.nbytes)
+                      + cid.to_bytes(2, 'little') + entries.nbytes.to_bytes(4, 'little'))
+            bio.write(entries.tobytes())
+        index = BytesIO()
+        index.write(_u64(start_time) + _u64(end_time) + _u64(chunk_start)
+                    + _u64(chunk_end - chunk_start)
+                    + (len(offsets) * 10).to_bytes(4, 'little'))
+        for cid, offset in offsets:
+            index.write(cid.to_bytes(2, 'little') + _u64(offset))
+        index.write(_u64(bio.tell() - chunk_end) + len(compression).to_bytes(4, 'little')
+                    + compression + _u64(size) + _u64(size))
+        storage.chunks.append(index)
+        storage.chunk = PendingChunk(_EMPTY_START, _EMPTY_END, BytesIO(), defaultdict(list))
+
+    def _keep_pending(self, first, position):
+        """Append messages first.. to rosbags' pending chunk, as its write() would."""
+        pending = self.storage.chunk
+        last = self.messages - 1
+        pending.message_start_time, pending.message_end_time = self._times(first, last,
+                                                                           pending)
+        held = pending.bio.tell()
+        for column, entries in self._entries(first, last, position, held):
+            pending.msgs[self.connections[column].id].extend(map(tuple, entries.tolist()))
+        pending.bio.write(memoryview(self.flat)[position:])
