@@ -68,6 +68,8 @@ setup(
             'psutil',
             # An independent MCAP reader (with CRC checks) for the bag tests.
             'mcap>=1.2',
+            # The mcap ROS 2 decoder: the batch-written force bags decode in it (test_bag_batch).
+            'mcap-ros2-support',
             # The Foxglove WebSocket client of test_viewer.
             'websockets>=13',
             'colcon-common-extensions',

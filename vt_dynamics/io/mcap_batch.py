@@ -96,7 +96,7 @@ def write_interleaved(writer, connections, stamps_ns, columns):
             len(columns) != len(connections):
         raise ValueError('one distinct connection per column is needed')
     if any(connection not in writer.connections for connection in connections):
-        raise ValueError('a connection is not one of this writer\'s')
+        raise ValueError('a connection is not added to this writer')
     if any(column.ndim != 2 or column.shape[0] != stamps.shape[0] for column in columns):
         raise ValueError(f'columns must have shape ({stamps.shape[0]}, size)')
     if not stamps.size or not columns:
