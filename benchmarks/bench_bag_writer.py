@@ -53,7 +53,7 @@ OUTPUT_TOPICS = contract.BAG_FORCE_TOPICS + contract.BAG_ACCELERATION_TOPICS
 OUTPUT_FRAMES = contract.AXLE_FRAMES + contract.CARBODY_FRAMES
 # Runs the baseline tree's write_force_bag on saved arrays and prints its wall time [s]; the
 # editable install's import hook is removed so that the tree given first on sys.path is used.
-_BASELINE_CODE = '''
+_BASELINE_CODE = """
 import sys, time
 sys.meta_path[:] = [f for f in sys.meta_path if '__editable__' not in repr(f)]
 sys.path.insert(0, sys.argv[1])
@@ -64,7 +64,7 @@ started = time.perf_counter()
 write_force_bag(sys.argv[2], sys.argv[4], arrays['stamps'], arrays['forces'],
                 arrays['accelerations'])
 print(time.perf_counter() - started)
-'''
+"""
 
 
 def per_message_force_bag(in_bag, out_bag, stamps, forces, accelerations):

@@ -128,17 +128,23 @@ def encode_wrench_stamped_array(stamps_ns, force_z_n, frame_id):
     count = stamps.shape[0]
     size, force_z_at = wrench_stamped_layout(frame_id)
     name = frame_id.encode('utf-8') + b'\x00'
-    prefix = (_LITTLE + b'\x00\x00' + bytes(8) + struct.pack('<I', len(name)) + name)
-    template = np.zeros(size, dtype=np.uint8)
-    template[:len(prefix)] = np.frombuffer(prefix, dtype=np.uint8)
-    buffer = np.empty((count, size), dtype=np.uint8)
-    buffer[:] = template
-    seconds, nanoseconds = np.divmod(stamps, NANOSECONDS_PER_SECOND)
-    buffer[:, 4:8] = seconds.astype('<i4').view(np.uint8).reshape(count, 4)
-    buffer[:, 8:12] = nanoseconds.astype('<u4').view(np.uint8).reshape(count, 4)
-    values = np.ascontiguousarray(force_z_n, dtype='<f8')
-    buffer[:, force_z_at:force_z_at + 8] = values.view(np.uint8).reshape(count, 8)
-    return buffer
+    floats_at = force_z_at - 16
+    # Typed fields at their offsets: every byte stored once, one strided store per field (a
+    # (count, k) uint8 slice would loop over the k bytes of each row, about twice as slow).
+    fields = np.empty((count, size), dtype=np.uint8).view(np.dtype({
+        'names': ['encapsulation', 'sec', 'nanosec', 'frame', 'before_z', 'z', 'after_z'],
+        'formats': ['V4', '<i4', '<u4', f'V{floats_at - 12}', 'V16', '<f8', 'V24'],
+        'offsets': [0, 4, 8, 12, floats_at, force_z_at, force_z_at + 8],
+        'itemsize': size}))[:, 0]
+    fields['encapsulation'] = np.void(_LITTLE + b'\x00\x00')
+    fields['sec'], fields['nanosec'] = np.divmod(stamps, NANOSECONDS_PER_SECOND)
+    # The name's length (with its NUL), the name, then zero padding to the floats.
+    fields['frame'] = np.void(struct.pack('<I', len(name)) + name
+                              + bytes(floats_at - 16 - len(name)))
+    fields['before_z'] = np.void(bytes(16))
+    fields['z'] = force_z_n
+    fields['after_z'] = np.void(bytes(24))
+    return fields.view(np.uint8).reshape(count, size)
 
 
 def encode_accel_stamped_array(stamps_ns, linear_z_mps2, frame_id):

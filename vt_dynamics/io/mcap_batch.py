@@ -44,22 +44,29 @@ def _u64(value):
 
 def _records(connections, stamps, columns):
     """Return the message records of all rows as one (rows, row bytes) uint8 array."""
-    rows = stamps.shape[0]
     sizes = [MESSAGE_RECORD_OVERHEAD + column.shape[1] for column in columns]
-    template = b''.join(
-        bytes([_OP_MESSAGE]) + _u64(size - 9) + connection.id.to_bytes(2, 'little')
-        + bytes(4 + 16 + size - MESSAGE_RECORD_OVERHEAD)
-        for connection, size in zip(connections, sizes))
-    records = np.empty((rows, len(template)), dtype=np.uint8)
-    records[:] = np.frombuffer(template, dtype=np.uint8)
-    stamp_bytes = stamps.astype('<u8').view(np.uint8).reshape(rows, 8)
-    at = 0
-    for column, size in zip(columns, sizes):
-        # Log time and publish time are both the stamp, as rosbags writes them.
-        records[:, at + 15:at + 23] = stamp_bytes
-        records[:, at + 23:at + 31] = stamp_bytes
-        records[:, at + 31:at + size] = column
+    # Typed fields at their offsets in the row: one strided store of n items per field, where
+    # uint8 slices would loop over the bytes of each row (about twice as slow). Every byte is
+    # stored once: the constant head (opcode, length, channel id, sequence 0), both times,
+    # the data.
+    names, formats, offsets, at = [], [], [], 0
+    for index, size in enumerate(sizes):
+        names += [f'head_{index}', f'log_{index}', f'publish_{index}', f'data_{index}']
+        formats += ['V15', '<u8', '<u8', f'V{size - MESSAGE_RECORD_OVERHEAD}']
+        offsets += [at, at + 15, at + 23, at + MESSAGE_RECORD_OVERHEAD]
         at += size
+    records = np.empty((stamps.shape[0], at), dtype=np.uint8)
+    fields = records.view(np.dtype({'names': names, 'formats': formats, 'offsets': offsets,
+                                    'itemsize': at}))[:, 0]
+    for index, (connection, column) in enumerate(zip(connections, columns)):
+        fields[f'head_{index}'] = np.void(
+            bytes([_OP_MESSAGE]) + _u64(sizes[index] - 9) + connection.id.to_bytes(2, 'little')
+            + bytes(4))
+        # Log time and publish time are both the stamp, as rosbags writes them.
+        fields[f'log_{index}'] = stamps
+        fields[f'publish_{index}'] = stamps
+        fields[f'data_{index}'] = np.ascontiguousarray(column).view(
+            f'V{column.shape[1]}')[:, 0]
     return records, np.cumsum([0] + sizes)
 
 
