@@ -15,8 +15,9 @@ Timed, interleaved and best of ``--repeats``:
 All outputs must be the same files byte for byte (the benchmark fails otherwise). The batch
 path is then taken apart stage by stage (reading the input, encoding, building the records,
 cutting the chunks and writing, closing the bag) and set against what the bytes cost alone:
-CRC-32 over them (rosbags writes CRC 0, "not computed", and so does the batch path) and one
-``write()`` of the finished file (page cache, no fsync).
+CRC-32 over them (rosbags writes CRC 0, "not computed", and so does the batch path), zstd of
+its 1 MiB chunks (rosbags compresses only when asked, which the project's bags are not, and
+neither does the batch path) and one ``write()`` of the finished file (page cache, no fsync).
 
 Usage: python benchmarks/bench_bag_writer.py [--length-km 20] [--speed-kmh 300] [--repeats 3]
        [--baseline c9b4cb8|none] [--json PATH]
@@ -36,6 +37,11 @@ REPOSITORY = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPOSITORY))
 
 import numpy as np  # noqa: E402
+
+if sys.version_info >= (3, 14):  # the zstd rosbags compresses with, when asked to
+    from compression import zstd
+else:
+    from backports import zstd
 
 from vt_dynamics import contract  # noqa: E402
 from vt_dynamics.io import mcap_batch  # noqa: E402
@@ -224,6 +230,10 @@ def main():
         started = time.perf_counter()
         zlib.crc32(mcap)
         stages_crc = time.perf_counter() - started
+        started = time.perf_counter()
+        compressed = sum(len(zstd.compress(mcap[at:at + mcap_batch.CHUNK_LIMIT_BYTES]))
+                         for at in range(0, len(mcap), mcap_batch.CHUNK_LIMIT_BYTES))
+        stages_zstd = time.perf_counter() - started
         floor = folder / 'floor.bin'
         started = time.perf_counter()
         with open(floor, 'wb') as stream:
@@ -251,15 +261,19 @@ def main():
     print(f'  fixed-layout topics alone (encode + records + chunks): {fixed:,} messages in '
           f'{fixed_s:.3f} s = {fixed / fixed_s:,.0f} messages/s (target >= 600,000)')
     print('what the bytes cost alone:')
-    print(f'  CRC-32 of the file (not written)  {stages_crc:7.3f} s  '
-          f'({len(mcap) / stages_crc / 2**30:.2f} GiB/s)')
-    print(f'  one write() of the file          {stages_disk:7.3f} s  '
-          f'({len(mcap) / stages_disk / 2**30:.2f} GiB/s, page cache)')
-    print(f'  fsync of it                      {stages_fsync:7.3f} s  (not done by the writer)')
+    size = len(mcap) / 2**30
+    for label, seconds, note in (
+            ('CRC-32 of the file (not computed)', stages_crc, f'{size / stages_crc:.2f} GiB/s'),
+            ('zstd of its 1 MiB chunks (not done)', stages_zstd,
+             f'to {100 * compressed / len(mcap):.0f} % of the size'),
+            ('one write() of the file', stages_disk, f'{size / stages_disk:.2f} GiB/s, page cache'),
+            ('fsync of it (not done)', stages_fsync, 'the disk itself')):
+        print(f'  {label:36s} {seconds:7.3f} s  ({note})')
     if args.json:
         with open(args.json, 'w', encoding='utf-8') as stream:
             json.dump({'messages': messages, 'best_s': best, 'messages_per_s': rate,
-                       'stages_s': stages, 'crc_s': stages_crc, 'write_s': stages_disk,
+                       'stages_s': stages, 'crc_s': stages_crc, 'zstd_s': stages_zstd,
+                       'zstd_bytes': compressed, 'write_s': stages_disk,
                        'fsync_s': stages_fsync, 'mcap_bytes': len(mcap)}, stream, indent=2)
 
 

@@ -210,12 +210,16 @@ class _Batch:
         bio.write(memoryview(self.flat)[position:end])
         chunk_end = bio.tell()
         del held  # a BytesIO cannot be replaced while its buffer is exported
-        offsets = []
+        # The message indexes in one write: one each would be a system call per index (each
+        # larger than the file's buffer), a third of the time of writing the records.
+        offsets, parts, at = [], [], chunk_end
         for cid, entries in indexes.items():
-            offsets.append((cid, bio.tell()))
-            bio.write(bytes([_OP_MESSAGE_INDEX]) + _u64(2 + 4 + entries.nbytes)
-                      + cid.to_bytes(2, 'little') + entries.nbytes.to_bytes(4, 'little'))
-            bio.write(entries.tobytes())
+            offsets.append((cid, at))
+            parts += [bytes([_OP_MESSAGE_INDEX]) + _u64(2 + 4 + entries.nbytes)
+                      + cid.to_bytes(2, 'little') + entries.nbytes.to_bytes(4, 'little'),
+                      entries.tobytes()]
+            at += 15 + entries.nbytes
+        bio.write(b''.join(parts))
         index = BytesIO()
         index.write(_u64(start_time) + _u64(end_time) + _u64(chunk_start)
                     + _u64(chunk_end - chunk_start)
