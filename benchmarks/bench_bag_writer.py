@@ -277,8 +277,19 @@ def main():
                        'fsync_s': stages_fsync, 'mcap_bytes': len(mcap)}, stream, indent=2)
 
 
+def _readme(lines):
+    """Write the README's block (the figures as printed); return RESULTS.md's section body."""
+    import results
+    command = ' '.join(['python', 'benchmarks/bench_bag_writer.py'] + sys.argv[1:])
+    results.write_block(results.README, 'bench_bag_writer', results.text_block(lines) + (
+        f'\n\nWritten by `{command}` on {results.utc_stamp()} (the machine and its load: '
+        '`benchmarks/RESULTS.md`).'))
+    return results.text_block(lines)
+
+
 if __name__ == '__main__':
     import results  # noqa: I100 (benchmarks/results.py, next to this script)
     sys.exit(results.run_and_record(
         'bench_bag_writer',
-        'Force-bag writer: numpy-built mcap chunks against the per-message rosbags path', main))
+        'Force-bag writer: numpy-built mcap chunks against the per-message rosbags path', main,
+        body=_readme))
