@@ -143,6 +143,23 @@ def staged_force_bag(in_bag, out_bag, stamps, forces, accelerations):
     return times
 
 
+def byte_costs(mcap, floor):
+    """Return {cost: seconds} of CRC-32, zstd (1 MiB chunks), write() and fsync of ``mcap``."""
+    costs, started = {}, time.perf_counter()
+    zlib.crc32(mcap)
+    costs['crc'], started = time.perf_counter() - started, time.perf_counter()
+    for at in range(0, len(mcap), mcap_batch.CHUNK_LIMIT_BYTES):
+        zstd.compress(mcap[at:at + mcap_batch.CHUNK_LIMIT_BYTES])
+    costs['zstd'], started = time.perf_counter() - started, time.perf_counter()
+    with open(floor, 'wb') as stream:
+        stream.write(mcap)
+        costs['write'], started = time.perf_counter() - started, time.perf_counter()
+        os.fsync(stream.fileno())
+    costs['fsync'] = time.perf_counter() - started
+    floor.unlink()
+    return costs
+
+
 def _files(bag):
     return {path.name: path.read_bytes() for path in sorted(Path(bag).iterdir())}
 
@@ -192,56 +209,43 @@ def main():
                                                       accelerations),
                  'per message': lambda out: per_message_force_bag(in_bag, out, stamps, forces,
                                                                   accelerations)}
-        best, reference = {}, None
+        best, reference, stages, costs = {}, None, None, {}
+        # Every path once per repeat, the staged run and the bytes' costs too: on a shared
+        # machine the load changes within a minute, so each figure is the best of the same
+        # stretches of time.
         for repeat in range(args.repeats):
             runs = list(paths.items())
             if tree is not None:
                 runs.append((f'baseline {args.baseline}', None))
-            for name, write in runs:
+            for name, write in runs + [('staged', None)]:
                 out = folder / f'{name.replace(" ", "_")}_{repeat}'
                 out.mkdir()
-                if write is None:
+                if name == 'staged':
+                    times = staged_force_bag(in_bag, out / 'bag', stamps, forces,
+                                             accelerations)
+                    if stages is None or sum(times.values()) < sum(stages.values()):
+                        stages = times
+                elif write is None:
                     # Its own clock, inside the subprocess: the interpreter's start excluded.
-                    elapsed = float(subprocess.run(
+                    best[name] = min(best.get(name, np.inf), float(subprocess.run(
                         [sys.executable, '-c', _BASELINE_CODE, str(tree), str(in_bag),
                          str(arrays), str(out / 'bag')], check=True, capture_output=True,
-                        text=True).stdout.split()[-1])
+                        text=True).stdout.split()[-1]))
                 else:
                     started = time.perf_counter()
                     write(out / 'bag')
-                    elapsed = time.perf_counter() - started
-                best[name] = min(best.get(name, np.inf), elapsed)
+                    best[name] = min(best.get(name, np.inf), time.perf_counter() - started)
                 files = _files(out / 'bag')
                 reference = reference or files
                 if files != reference:
                     raise SystemExit(f'error: {name} wrote other bytes than the first path')
                 for path in (out / 'bag').iterdir():
                     path.unlink()
-        stages = None
-        for repeat in range(args.repeats):
-            out = folder / f'staged_{repeat}'
-            out.mkdir()
-            times = staged_force_bag(in_bag, out / 'bag', stamps, forces, accelerations)
-            if _files(out / 'bag') != reference:
-                raise SystemExit('error: the staged batch path wrote other bytes')
-            if stages is None or sum(times.values()) < sum(stages.values()):
-                stages = times
-        mcap = reference[next(name for name in reference if name.endswith('.mcap'))]
-        started = time.perf_counter()
-        zlib.crc32(mcap)
-        stages_crc = time.perf_counter() - started
-        started = time.perf_counter()
+            mcap = reference[next(name for name in reference if name.endswith('.mcap'))]
+            for cost, seconds in byte_costs(mcap, folder / 'floor.bin').items():
+                costs[cost] = min(costs.get(cost, np.inf), seconds)
         compressed = sum(len(zstd.compress(mcap[at:at + mcap_batch.CHUNK_LIMIT_BYTES]))
                          for at in range(0, len(mcap), mcap_batch.CHUNK_LIMIT_BYTES))
-        stages_zstd = time.perf_counter() - started
-        floor = folder / 'floor.bin'
-        started = time.perf_counter()
-        with open(floor, 'wb') as stream:
-            stream.write(mcap)
-        stages_disk = time.perf_counter() - started
-        started = time.perf_counter()
-        os.fsync(os.open(floor, os.O_RDONLY))
-        stages_fsync = time.perf_counter() - started
 
     rate = {name: messages / seconds for name, seconds in best.items()}
     fixed = steps * len(OUTPUT_TOPICS)
@@ -253,28 +257,28 @@ def main():
     for name, seconds in best.items():
         print(f'{name:24s} {seconds:9.3f} {rate[name]:12,.0f} '
               f'{rate[name] / rate["per message"]:8.2f} x')
-    print(f'the same bytes from every path ({len(reference)} files); best of {args.repeats}')
-    print(f'batch path by stage (best of {args.repeats} staged runs, '
+    print(f'the same bytes from every path and the staged run ({len(reference)} files); '
+          f'best of {args.repeats}, the paths interleaved')
+    print(f'batch path by stage (the best of {args.repeats} staged runs, '
           f'{sum(stages.values()):.3f} s in all):')
     for stage, seconds in stages.items():
         print(f'  {stage:22s} {seconds:7.3f} s  {100 * seconds / sum(stages.values()):5.1f} %')
     print(f'  fixed-layout topics alone (encode + records + chunks): {fixed:,} messages in '
           f'{fixed_s:.3f} s = {fixed / fixed_s:,.0f} messages/s (target >= 600,000)')
-    print('what the bytes cost alone:')
+    print('what the bytes cost alone (best of the repeats):')
     size = len(mcap) / 2**30
-    for label, seconds, note in (
-            ('CRC-32 of the file (not computed)', stages_crc, f'{size / stages_crc:.2f} GiB/s'),
-            ('zstd of its 1 MiB chunks (not done)', stages_zstd,
+    for label, cost, note in (
+            ('CRC-32 of the file (not computed)', 'crc', f'{size / costs["crc"]:.2f} GiB/s'),
+            ('zstd of its 1 MiB chunks (not done)', 'zstd',
              f'to {100 * compressed / len(mcap):.0f} % of the size'),
-            ('one write() of the file', stages_disk, f'{size / stages_disk:.2f} GiB/s, page cache'),
-            ('fsync of it (not done)', stages_fsync, 'the disk itself')):
-        print(f'  {label:36s} {seconds:7.3f} s  ({note})')
+            ('one write() of the file', 'write', f'{size / costs["write"]:.2f} GiB/s, page cache'),
+            ('fsync of it (not done)', 'fsync', 'the disk itself')):
+        print(f'  {label:36s} {costs[cost]:7.3f} s  ({note})')
     if args.json:
         with open(args.json, 'w', encoding='utf-8') as stream:
             json.dump({'messages': messages, 'best_s': best, 'messages_per_s': rate,
-                       'stages_s': stages, 'crc_s': stages_crc, 'zstd_s': stages_zstd,
-                       'zstd_bytes': compressed, 'write_s': stages_disk,
-                       'fsync_s': stages_fsync, 'mcap_bytes': len(mcap)}, stream, indent=2)
+                       'stages_s': stages, 'byte_costs_s': costs, 'zstd_bytes': compressed,
+                       'mcap_bytes': len(mcap)}, stream, indent=2)
 
 
 def _readme(lines):
