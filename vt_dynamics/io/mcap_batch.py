@@ -93,12 +93,6 @@ def write_interleaved(writer, connections, stamps_ns, columns):
     """
     stamps = np.asarray(stamps_ns, dtype=np.int64)
     columns = [np.asarray(column, dtype=np.uint8) for column in columns]
-    if not supports(writer):
-        # sqlite3 (or a compressing writer): one call per message, as before.
-        for row, stamp_ns in enumerate(stamps.tolist()):
-            for connection, column in zip(connections, columns):
-                writer.write(connection, stamp_ns, column[row].tobytes())
-        return
     if len({connection.id for connection in connections}) != len(connections) or \
             len(columns) != len(connections):
         raise ValueError('one distinct connection per column is needed')
@@ -110,6 +104,12 @@ def write_interleaved(writer, connections, stamps_ns, columns):
         return
     if stamps.min() < 0:
         raise ValueError('bag times must be >= 0 ns')
+    if not supports(writer):
+        # sqlite3 (or a compressing writer): one call per message, as before.
+        for row, stamp_ns in enumerate(stamps.tolist()):
+            for connection, column in zip(connections, columns):
+                writer.write(connection, stamp_ns, column[row].tobytes())
+        return
     records, bounds = _records(connections, stamps, columns)
     _Batch(writer.storage, connections, stamps, records, bounds).write()
     storage = writer.storage
