@@ -26,7 +26,9 @@ setup(
         'scipy>=1.10',
         'pyyaml>=6',
         # io/recording.py drives rosbags' writer internals (storage chunk, footer, counters)
-        # to keep a recording readable at every flush: the range test_bag_readers checks.
+        # to keep a recording readable at every flush, and io/mcap_batch.py adds chunks and
+        # counters as its write() would (test_bag_batch compares the bytes): the range
+        # test_bag_readers checks.
         'rosbags>=0.11.9,<0.12',
         # bags.py writes metadata.yaml with it directly (rosbags itself depends on it).
         'ruamel.yaml',
