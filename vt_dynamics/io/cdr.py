@@ -1,5 +1,5 @@
 """
-Fixed-layout CDR codecs for the two high-rate message types (pure Python, no ROS imports).
+Fixed-layout CDR codecs for the two high-rate message types (no ROS imports).
 
 Decoding a ``raw=True`` subscription's bytes at fixed offsets costs a fraction of a typed
 rclpy callback (which builds a Python message object per sample), and publishing a
@@ -13,7 +13,9 @@ writes on x86.
 PointStamped: header.stamp (int32 sec, uint32 nanosec), header.frame_id (uint32 length
 incl. NUL, bytes), point (3 x float64, aligned to 8). WrenchStamped: the same header, then
 force and torque (6 x float64). AccelStamped has the same layout (linear and angular, 6 x
-float64): accel.linear.z sits where wrench.force.z does, so one template serves both.
+float64): accel.linear.z sits where wrench.force.z does, so one encoder serves both:
+:func:`encode_wrench_stamped_array` writes a whole series at once (the bag writer), and
+:class:`WrenchTemplate` patches one message (the live node) in a buffer built by it.
 """
 
 import struct
@@ -137,9 +139,83 @@ def decode_wrench_force_z(data):
     return stamp_ns, _DOUBLE[kind].unpack_from(data, _HEADER_SIZE + offset + 16)[0]
 
 
+def wrench_stamped_layout(frame_id):
+    """
+    Return (message size, offset of ``wrench.force.z``) [bytes] of a WrenchStamped.
+
+    The same for an AccelStamped (``accel.linear.z``). The frame id's length (with its NUL)
+    follows the stamp; the six float64 start at the next multiple of 8 after the
+    encapsulation header.
+    """
+    name_length = len(frame_id.encode('utf-8')) + 1
+    floats_at = _HEADER_SIZE + ((12 + name_length + 7) & ~7)
+    return floats_at + 48, floats_at + 16
+
+
+def encode_wrench_stamped_array(stamps_ns, force_z_n, frame_id):
+    """
+    Serialise WrenchStamped messages (only ``force.z`` non-zero) to CDR, vectorised.
+
+    One Python call for the whole series: a serialiser object per message costs
+    microseconds each, which dominates long routes. The bytes are those of the rosbags
+    serialiser (little-endian, zero padding; checked in the tests). An AccelStamped with only
+    ``accel.linear.z`` non-zero has the same bytes (:func:`encode_accel_stamped_array`).
+
+    Parameters
+    ----------
+    stamps_ns : array_like of int
+        Header stamps [ns], shape (n,), >= 0.
+    force_z_n : array_like of float
+        ``wrench.force.z`` [N], shape (n,).
+    frame_id : str
+        ``header.frame_id``.
+
+    Returns
+    -------
+    numpy.ndarray of uint8
+        Shape (n, size): row i is message i (``size`` from :func:`wrench_stamped_layout`).
+
+    """
+    stamps = np.asarray(stamps_ns, dtype=np.int64)
+    count = stamps.shape[0]
+    size, force_z_at = wrench_stamped_layout(frame_id)
+    name = frame_id.encode('utf-8') + b'\x00'
+    floats_at = force_z_at - 16
+    # Typed fields at their offsets: every byte stored once, one strided store per field (a
+    # (count, k) uint8 slice would loop over the k bytes of each row, about twice as slow).
+    fields = np.empty((count, size), dtype=np.uint8).view(np.dtype({
+        'names': ['encapsulation', 'sec', 'nanosec', 'frame', 'before_z', 'z', 'after_z'],
+        'formats': ['V4', '<i4', '<u4', f'V{floats_at - 12}', 'V16', '<f8', 'V24'],
+        'offsets': [0, 4, 8, 12, floats_at, force_z_at, force_z_at + 8],
+        'itemsize': size}))[:, 0]
+    fields['encapsulation'] = np.void(_LITTLE + b'\x00\x00')
+    fields['sec'], fields['nanosec'] = np.divmod(stamps, NANOSECONDS_PER_SECOND)
+    # The name's length (with its NUL), the name, then zero padding to the floats.
+    fields['frame'] = np.void(struct.pack('<I', len(name)) + name
+                              + bytes(floats_at - 16 - len(name)))
+    fields['before_z'] = np.void(bytes(16))
+    fields['z'] = force_z_n
+    fields['after_z'] = np.void(bytes(24))
+    return fields.view(np.uint8).reshape(count, size)
+
+
+def encode_accel_stamped_array(stamps_ns, linear_z_mps2, frame_id):
+    """
+    Serialise AccelStamped messages (only ``accel.linear.z`` [m/s^2] non-zero), vectorised.
+
+    ``geometry_msgs/Accel`` (linear, angular) has the layout of ``Wrench`` (force, torque):
+    the bytes are those of :func:`encode_wrench_stamped_array` with linear.z for force.z.
+    """
+    return encode_wrench_stamped_array(stamps_ns, linear_z_mps2, frame_id)
+
+
 class WrenchTemplate:
     """
     A serialised ``WrenchStamped`` with a fixed ``frame_id``; stamp and force.z patched in.
+
+    The buffer is one message of :func:`encode_wrench_stamped_array`, so the live node and
+    the bags share the bytes; :meth:`encode` patches the two fields per message because a
+    numpy call per message would cost more than the ``struct`` packing.
 
     Parameters
     ----------
@@ -149,12 +225,8 @@ class WrenchTemplate:
     """
 
     def __init__(self, frame_id):
-        name = frame_id.encode('utf-8') + b'\x00'
-        body = bytearray(_STAMP_LE.pack(0, 0) + struct.pack('<I', len(name)) + name)
-        body.extend(bytes(-len(body) % 8))
-        self._force_z_offset = _HEADER_SIZE + len(body) + 16
-        body.extend(bytes(48))
-        self.buffer = bytearray(_LITTLE + b'\x00\x00') + body
+        self._force_z_offset = wrench_stamped_layout(frame_id)[1]
+        self.buffer = bytearray(encode_wrench_stamped_array([0], [0.0], frame_id).tobytes())
 
     def encode(self, stamp_ns, force_z_n):
         """Return the message bytes for this stamp [ns] and force [N] (a new bytes object)."""
