@@ -9,7 +9,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
 export MPLBACKEND ?= Agg
 
-.PHONY: venv demo test test-busy test-all lint study validation bench clean
+.PHONY: venv demo test test-busy test-all lint docs docs-check study validation bench clean
 
 venv: $(STAMP)
 
@@ -37,16 +37,34 @@ test-all: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/python -m pytest -q test/test_flake8.py test/test_pep257.py
 
+# The documentation: regenerate the pages made from the code (doc/generate.py), then the
+# same HTML that `rosdoc2 build --package-path .` makes, with every warning an error.
+DOCS_STAMP := $(VENV)/.docs-installed
+
+$(DOCS_STAMP): $(STAMP)
+	$(BIN)/pip install -e '.[docs]'
+	touch $(DOCS_STAMP)
+
+docs: $(DOCS_STAMP)
+	$(BIN)/python doc/generate.py
+	$(BIN)/sphinx-build -W --keep-going -b html doc doc/_build/html $(ARGS)
+	@echo 'docs: doc/_build/html/index.html'
+
+# Fails when a generated page or README block is stale (test/test_docs.py runs the same).
+docs-check: $(STAMP)
+	$(BIN)/python doc/generate.py --check
+
 study: $(STAMP)
 	$(BIN)/vt-dynamics study --out out/study $(ARGS)
 
-# docs/validation.md is generated: the full Section 4 study against the paper (about 10 s).
+# doc/validation.md is generated: the full Section 4 study against the paper (about 10 s).
 validation: $(STAMP)
-	$(BIN)/vt-dynamics study --out out/study --validation docs/validation.md
+	$(BIN)/vt-dynamics study --out out/study --validation doc/validation.md
 
 # Every benchmark; each writes its section of benchmarks/RESULTS.md (about 35 minutes).
 bench: $(STAMP)
 	for b in benchmarks/bench_*.py; do $(BIN)/python $$b || exit 1; done
 
 clean:
-	rm -rf build install log out .pytest_cache *.egg-info
+	rm -rf build install log out .pytest_cache *.egg-info doc/_build doc/api/_autosummary \
+		docs_build docs_output cross_reference

@@ -34,11 +34,19 @@
        dask.distributed cluster; the [parquet] extra, pyarrow, for Parquet tables (CSV
        without it). -->
 
+  <!-- The [docs] extra of setup.py: what `make docs` and rosdoc2 build the documentation
+       in doc/ with. -->
+  <doc_depend>python3-sphinx</doc_depend>
+  <doc_depend>python3-myst-parser</doc_depend>
+  <doc_depend>python3-numpydoc</doc_depend>
+  <doc_depend>python3-sphinx-rtd-theme</doc_depend>
+
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
+    <rosdoc2>rosdoc2.yaml</rosdoc2>
   </export>
 </package>

@@ -53,6 +53,9 @@ setup(
         # Summary tables as Parquet (analysis tools read it directly, typed and compressed);
         # without it the tables are CSV.
         'parquet': ['pyarrow>=14'],
+        # `make docs` (and rosdoc2): Sphinx with Markdown pages (myst-parser), the numpy
+        # docstrings of the API reference (numpydoc) and the theme rosdoc2 uses.
+        'docs': ['sphinx>=7', 'myst-parser>=2', 'numpydoc>=1.6', 'sphinx-rtd-theme>=2'],
         # The HIL test kit (vt_dynamics.testing) for users' own test suites.
         'testing': ['pytest>=7'],
         'test': [

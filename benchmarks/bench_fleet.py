@@ -206,7 +206,7 @@ if __name__ == '__main__':
         return 0 if figures else 1
 
     def _body(lines):
-        results.write_block(results.README, 'bench_fleet', _readme_block(lines) + (
+        results.write_block(results.FLEET_PAGE, 'bench_fleet', _readme_block(lines) + (
             f'\n\nWritten by `python benchmarks/bench_fleet.py` on {results.utc_stamp()} '
             '(the machine and its load: `benchmarks/RESULTS.md`).'))
         return results.text_block(lines)

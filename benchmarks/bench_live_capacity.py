@@ -26,7 +26,8 @@ per mode, with the CPU of each process (% of one core, mean over the chains) and
 Every process the benchmark starts is stopped on exit, Ctrl-C and SIGTERM included (and
 dies with it if it is killed: the processes' parent-death signal).
 
-Writes its section of ``benchmarks/RESULTS.md`` and the README block ``bench_live_capacity``.
+Writes its section of ``benchmarks/RESULTS.md``, the block ``bench_live_capacity`` of
+``doc/performance.md`` (the table) and the README's (:func:`readme_summary`: its verdicts).
 
 Usage::
 
@@ -357,6 +358,14 @@ def main(argv=None):
     return text
 
 
+def readme_summary(block):
+    """Return the README's lines of a capacity table: the verdict per decimation, the run."""
+    verdicts = [line for line in block.splitlines()
+                if line.startswith(('- publish_decimation', '- written by'))]
+    page = 'doc/performance.md#how-many-vehicles-one-machine-runs-live'
+    return '\n'.join(verdicts + [f'- the table of every run: [performance]({page})'])
+
+
 if __name__ == '__main__':
     catch_signals()
     try:
@@ -368,7 +377,8 @@ if __name__ == '__main__':
 
         def _body(lines):
             block = outcome['table']
-            results.write_block(results.README, 'bench_live_capacity', block)
+            results.write_block(results.PERFORMANCE_PAGE, 'bench_live_capacity', block)
+            results.write_block(results.README, 'bench_live_capacity', readme_summary(block))
             return block
         code = results.run_and_record(
             'bench_live_capacity', 'How many vehicles one machine runs live', _main, body=_body)

@@ -18,7 +18,8 @@ there; the current build is the installed one. Both run the same bag and the sam
    model, the floor that rclpy and DDS set under the node's CPU and latency.
 
 Writes its section of ``benchmarks/RESULTS.md`` (dated, machine described) and the summary
-table of the README (between the ``bench_lossless`` markers), and prints both.
+table of the README and of ``doc/performance.md`` (between the ``bench_lossless`` markers),
+and prints both.
 
 Usage::
 
@@ -26,6 +27,7 @@ Usage::
 """
 
 import argparse
+import math
 import os
 from pathlib import Path
 import subprocess
@@ -218,6 +220,7 @@ def main(argv=None):
                           load_before, results_markdown(rows, cpu_rows, args))
     summary = readme_summary(rows, cpu_rows)
     results.write_block(results.README, 'bench_lossless', summary)
+    results.write_block(results.PERFORMANCE_PAGE, 'bench_lossless', summary)
     print(summary)
     print(text)
     return 0
@@ -283,6 +286,21 @@ def results_markdown(rows, cpu_rows, args):
     return '\n'.join(lines) + '\n'
 
 
+def sustained(rate):
+    """
+    Return a sustained replay rate as the summary says it.
+
+    A run whose last message never arrives has no sustained rate (NaN): a timed run that lost
+    data, or a flow-controlled one the benchmark stopped waiting for.
+
+    >>> sustained(3.961)
+    '3.96x sustained'
+    >>> sustained(float('nan'))
+    'not settled'
+    """
+    return f'{rate:.2f}x sustained' if math.isfinite(rate) else 'not settled'
+
+
 def readme_summary(rows, cpu_rows):
     """Return the README's summary table: baseline, current and the rclpy floor side by side."""
     def row(build_prefix, scenario_prefix):
@@ -312,12 +330,12 @@ def readme_summary(rows, cpu_rows):
         '>= 4x |',
         f"| replay 4x + record: rate sustained end to end | - | {cur4['sustained']:.2f}x "
         f"(replay paced {cur4['reached']:.2f}x) | | >= 4x |",
-        f"| replay 16x requested + record | - | {cur16['sustained']:.2f}x sustained (replay "
+        f"| replay 16x requested + record | - | {sustained(cur16['sustained'])} (replay "
         f"{cur16['reached']:.2f}x), {cur16['record_lost']} lost | | no loss at any rate, "
         'rate said |',
         f"| dynamics node alone, replay 12x | {base12['accepted']} accepted, "
-        f"{base12['sustained']:.2f}x sustained | {cur12['accepted']}, "
-        f"{cur12['sustained']:.2f}x sustained | | >= 12x |",
+        f"{sustained(base12['sustained'])} | {cur12['accepted']}, "
+        f"{sustained(cur12['sustained'])} | | >= 12x |",
         f'| real time: dynamics node CPU (monitor on the batch topic) | {base[1]:.1f} % of a '
         f'core | {cur[1]:.1f} % | {floor[1]:.1f} % | < 15 % |',
         f'| real time: force monitor CPU | {base[2]:.1f} % | {cur[2]:.1f} % | | < 20 % |',

@@ -9,7 +9,7 @@ and on a local cluster of ``--workers`` single-threaded worker processes, altern
 each, the median speed-up (serial / cluster, with and without the cluster's start), the cost
 per case and per task.
 
-Writes its section of ``benchmarks/RESULTS.md`` and the README block ``bench_sweep``.
+Writes its section of ``benchmarks/RESULTS.md`` and the block ``bench_sweep`` of ``doc/fleet.md``.
 
 Usage::
 
@@ -130,7 +130,7 @@ def main(argv=None):
 def _readme(lines):
     import results
     command = ' '.join(['python', 'benchmarks/bench_sweep.py'] + sys.argv[1:])
-    results.write_block(results.README, 'bench_sweep', results.text_block(lines) + (
+    results.write_block(results.FLEET_PAGE, 'bench_sweep', results.text_block(lines) + (
         f'\n\nWritten by `{command}` on {results.utc_stamp()} (the machine: '
         '`benchmarks/RESULTS.md`).'))
     return results.text_block(lines)

@@ -4,8 +4,8 @@ Where the benchmarks write what they measured: ``benchmarks/RESULTS.md``, one se
 Every section is written whole by its benchmark (date, machine, load before the run, the
 command that reproduces it, the figures), between ``<!-- name -->`` markers, so a rerun of
 one benchmark replaces its own section and leaves the others. A benchmark may also write a
-short block of the README the same way (:func:`write_block`), so no figure there is typed
-by hand.
+short block of the README or of a documentation page the same way (:func:`write_block`), so
+no figure there is typed by hand.
 """
 
 import datetime
@@ -19,6 +19,9 @@ from vt_dynamics.files import atomic_write
 REPOSITORY = Path(__file__).resolve().parents[1]
 RESULTS = REPOSITORY / 'benchmarks' / 'RESULTS.md'
 README = REPOSITORY / 'README.md'
+#: The documentation pages that hold benchmark blocks (doc/, built by ``make docs``).
+PERFORMANCE_PAGE = REPOSITORY / 'doc' / 'performance.md'
+FLEET_PAGE = REPOSITORY / 'doc' / 'fleet.md'
 HEADER = ('# Benchmark results\n\n'
           'Each section below is written by the benchmark it names (`make bench` runs them '
           'all); ratios are against a baseline measured in the same run. Do not edit by '

@@ -472,13 +472,13 @@ def validation_block():
     for row in wanted:
         cells = [cell.strip() for cell in row.strip('|').split('|')]
         table.append('| ' + ' | '.join(cells[:4]) + ' |')
-    trends = text.split('## Trends the paper states', 1)[1]
+    trends = text.split('## Trends the paper states', 1)[1].strip().split('\n\n', 1)[0]
     verdicts = [line.rstrip(' |').rsplit('|', 1)[1].strip() for line in trends.splitlines()
                 if line.startswith('| ') and not line.startswith('| Paper')]
     command = re.search(r'Written by `([^`]+)`', text).group(1)
-    table += ['', f'The paper states {len(verdicts)} trends; this model reproduces '
-              f'{verdicts.count("yes")} of them (the others with the reason: '
-              '[validation](doc/validation.md)). Rows taken from `doc/validation.md`, which '
+    table += ['', f'Of the {len(verdicts)} trends the paper states, this model reproduces '
+              f'{verdicts.count("yes")}; each with its figures, and every number of Section 4 '
+              'with the reason for its difference: [validation](doc/validation.md), which '
               f'`{command}` (`make validation`) writes.']
     return '\n'.join(table)
 

@@ -226,9 +226,9 @@ def test_sigma_command_json_and_table():
 
 
 def test_validation_document_is_what_the_study_writes_now(tmp_path):
-    """docs/validation.md is generated, never edited: the full study rewrites it unchanged."""
+    """doc/validation.md is generated, never edited: the full study rewrites it unchanged."""
     repository = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    stored = os.path.join(repository, 'docs', 'validation.md')
+    stored = os.path.join(repository, 'doc', 'validation.md')
     written = tmp_path / 'validation.md'
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
         assert main(['study', '--out', str(tmp_path / 'study'),
@@ -237,6 +237,6 @@ def test_validation_document_is_what_the_study_writes_now(tmp_path):
     assert text.startswith('# The model against the paper')
     assert '| Delta Q_4 at 250 km/h' in text and '## Trends the paper states' in text
     with open(stored, encoding='utf-8') as stream:
-        expected = stream.read().replace('--validation docs/validation.md',
+        expected = stream.read().replace('--validation doc/validation.md',
                                          f'--validation {written}')
-    assert text == expected, 'docs/validation.md is stale: run `make validation`'
+    assert text == expected, 'doc/validation.md is stale: run `make validation`'

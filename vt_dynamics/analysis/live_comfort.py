@@ -8,11 +8,12 @@ point (:class:`ComfortWindow`) and evaluates, per point:
 - Sperling's Wz,
 
 from the window's Welch PSD (Hann, 50 % overlap) through the frequency forms of
-:mod:`.comfort`: ``a_wz = sqrt(integral |W_b(f)|^2 P(f) df)`` and Sperling's bands. The Welch
-form is chosen over a causal IIR filter because the prediction (:func:`predicted_comfort`: the
-model's acceleration PSD at the current speed, :mod:`vt_dynamics.model.carbody_response`) goes
-through the very same two functions, so live and predicted values differ only by the signal;
-a restart (gap, reset) needs no filter to settle. The weighting integral covers the Welch bins
+:mod:`vt_dynamics.analysis.comfort`: ``a_wz = sqrt(integral |W_b(f)|^2 P(f) df)`` and
+Sperling's bands. The Welch form is chosen over a causal IIR filter because the prediction
+(:func:`predicted_comfort`: the model's acceleration PSD at the current speed,
+:mod:`vt_dynamics.model.carbody_response`) goes through the very same two functions, so live
+and predicted values differ only by the signal; a restart (gap, reset) needs no filter to
+settle. The weighting integral covers the Welch bins
 up to Nyquist; Wb falls off above 100 Hz, and the accelerations carry little there.
 """
 

@@ -155,7 +155,7 @@ class DemoListener(InProcessNode):
             and stream[2].get(contract.MATCHED_TOPICS) == stream[2].get(contract.SUBSCRIBED_TOPICS)
 
     def status(self, suffix):
-        """Return (level, message, values) of the latest status named '*: suffix', or None."""
+        """Return (level, message, values) of the latest status named ``'*: suffix'``, or None."""
         for name, value in self.statuses.items():
             if name.endswith(f': {suffix}'):
                 return value

@@ -60,7 +60,7 @@ def register(subparsers):
                        help='coarse run for smoke tests: 10 damping values, fewer points')
     study.add_argument('--validation', default=None, metavar='PATH',
                        help='also write the validation report (conventions, paper vs this '
-                            'project, trends) to PATH, e.g. docs/validation.md')
+                            'project, trends) to PATH, e.g. doc/validation.md')
     study.set_defaults(func=run_study_command)
 
     modes = subparsers.add_parser(
