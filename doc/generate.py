@@ -30,7 +30,7 @@ REPOSITORY = DOC.parent
 GENERATED = DOC / 'generated'
 README = REPOSITORY / 'README.md'
 VALIDATION = DOC / 'validation.md'
-#: Node module -> (class name, page title).
+#: Node module -> its node class; each gets ``doc/generated/<module's last name>.md``.
 NODES = {
     'vt_dynamics.nodes.dynamics_node': 'DynamicsNode',
     'vt_dynamics.nodes.irregularity_source': 'IrregularitySource',
@@ -47,10 +47,6 @@ USAGE_WIDTH = 96
 def _cell(text):
     """Return ``text`` fit for one Markdown table cell."""
     return ' '.join(str(text).split()).replace('|', '\\|')
-
-
-def _code(text):
-    return f'`{text}`' if text != '' else ''
 
 
 # ----------------------------------------------------------------------------------------
@@ -375,7 +371,7 @@ def node_page(module_name, class_name, context):
     keys = [constant for constant in contract_section('Diagnostics')
             if constant in used and isinstance(getattr(contract, constant), str)]
     lines += ['### Diagnostics keys of the contract', '',
-              f'Keys and status names of `vt_dynamics.contract` that the node\'s modules '
+              "Keys and status names of `vt_dynamics.contract` that the node's modules "
               f'publish on `{contract.DIAGNOSTICS_TOPIC}` (other programs read these):', '',
               '| key | constant | meaning |', '|---|---|---|']
     for constant in keys:
