@@ -75,8 +75,8 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument('--samples', type=int, default=20_000, help='input samples')
     parser.add_argument('--publish-us', type=float, default=30.0,
-                        help='cost of one DDS publish to a matched reader [us] (README, '
-                        'Performance) used for the estimate')
+                        help='cost of one DDS publish to a matched reader [us] (doc/'
+                        'performance.md) used for the estimate')
     parser.add_argument('--json', metavar='PATH', help='also write the figures as JSON')
     args = parser.parse_args()
 

@@ -96,7 +96,7 @@ def test_live_value_agrees_with_the_prediction_within_its_scatter(engine_run):
     frequency, psd = predicted_acceleration_spectrum(PARAMS, SPEED_MPS)
     np.testing.assert_allclose(predicted.a_wz_mps2, weighted_rms_from_psd(frequency, psd))
     np.testing.assert_allclose(predicted.wz, sperling_index_from_psd(frequency, psd))
-    # The README's measured figures (250 km/h, ORE low, 3-100 m).
+    # The measured figures of doc/comfort.md (250 km/h, ORE low, 3-100 m).
     np.testing.assert_allclose(predicted.a_wz_mps2, [0.1021, 0.1006, 0.1185], atol=1e-4)
     for start in (5_000, 45_000):
         window = ComfortWindow(40.0, 4.0)

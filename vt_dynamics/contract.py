@@ -3,7 +3,8 @@ The package's contract with the programs around it, in one place and free of ROS
 
 Topic names, message types, frame ids, stamp conversions, diagnostics levels and key names,
 and the log lines that other code waits for. The nodes, the CLI, the test kit, the tests and
-the README examples take them from here: change a name here and every side follows.
+the documentation generator (``doc/generate.py``) take them from here: change a name here and
+every side follows.
 
 Topic names are relative (they resolve in the node's namespace, so two vehicles run side by
 side in ``/train_a`` and ``/train_b``), except ``/diagnostics`` and ``/clock``, which ROS tools

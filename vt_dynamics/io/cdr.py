@@ -4,7 +4,7 @@ Fixed-layout CDR codecs for the two high-rate message types (pure Python, no ROS
 Decoding a ``raw=True`` subscription's bytes at fixed offsets costs a fraction of a typed
 rclpy callback (which builds a Python message object per sample), and publishing a
 pre-serialised template with the stamp and the force patched in place costs less than
-serialising a ``WrenchStamped`` object (measured: README, Performance). Only the fields the
+serialising a ``WrenchStamped`` object (measured: doc/performance.md). Only the fields the
 project's contract uses are read or written; the layout is the standard XCDR1 encoding that
 ROS 2 writes (4-byte encapsulation header, then fields aligned to their size, relative to
 the end of that header). Both byte orders are read; templates are little-endian, as rclpy

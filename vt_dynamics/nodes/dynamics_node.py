@@ -1,9 +1,10 @@
 """
 The live dynamics node: irregularity samples in, per-axle dynamic wheel forces out.
 
-Topics, parameters, diagnostics keys, QoS and the service: README, "The live nodes: API",
-``dynamics_node``; names from :mod:`vt_dynamics.contract`. This module is a thin rclpy adapter
-around :class:`vt_dynamics.model.engine.StreamingEngine`: every number it publishes comes from
+Topics, parameters, diagnostics keys, QoS and the service: ``doc/nodes/dynamics_node.md``
+(its reference part generated from this module); names from :mod:`vt_dynamics.contract`.
+This module is a thin rclpy adapter around :class:`vt_dynamics.model.engine.StreamingEngine`:
+every number it publishes comes from
 the engine fed sample by sample (its live path), so the node, ``vt-dynamics process`` and the
 tests agree bit for bit. Time follows the input stamps, never the wall clock.
 
@@ -166,7 +167,7 @@ class DynamicsNode(Node):
         self._diagnostics_counts = (0, dict(self.engine.counts), time.monotonic())
 
         # Pre-serialised messages with the stamp and force patched in: cheaper than
-        # serialising a WrenchStamped object per axle and step (README, Performance).
+        # serialising a WrenchStamped object per axle and step (doc/performance.md).
         self._templates = [WrenchTemplate(frame) for frame in contract.AXLE_FRAMES]
         # Not self._publishers: that is rclpy.Node's own list of every publisher it owns.
         self._force_publishers = [self.create_publisher(WrenchStamped, topic, output_qos)

@@ -1,12 +1,13 @@
 """
 The force monitor: running RMS, Welch spectra, predictions and limits of the wheel forces.
 
-Topics, parameters, diagnostics keys and limits: README, "The live nodes: API",
-``force_monitor``. This module is the ROS adapter only: the per-axle statistics are
-:class:`vt_dynamics.analysis.axle_tracker.AxleTracker` (stamp checks, sliding and run RMS,
+Topics, parameters, diagnostics keys and limits: ``doc/nodes/force_monitor.md`` (its reference
+part generated from this module). This module is the ROS adapter only: the per-axle statistics
+are :class:`vt_dynamics.analysis.axle_tracker.AxleTracker` (stamp checks, sliding and run RMS,
 Welch, peaks), the predictions :class:`vt_dynamics.model.prediction.PredictionCache` (sigma_Q
-and the best primary damping on a worker thread), the limits :mod:`vt_dynamics.analysis.limits`,
-the ride comfort of the carbody accelerations :mod:`vt_dynamics.nodes.monitor_comfort`.
+and the best primary damping on a worker thread), the limits
+:mod:`vt_dynamics.analysis.limits`, the ride comfort of the carbody accelerations
+:mod:`vt_dynamics.nodes.monitor_comfort`.
 
 Input is taken in bulk as raw CDR (``nodes/streams.py``) and handed to numpy every
 ``PROCESS_PERIOD_S``; everything is computed on the stamps, never on receive times, so a replay

@@ -3,7 +3,7 @@ The force monitor's diagnostics: one status per axle and one for the input strea
 
 Kept apart from the node (``force_monitor.py``) so that the node stays the ROS adapter; the
 statuses read the monitor's trackers, loss counters and parameters through its public
-attributes. Keys and levels: README, "The live nodes: API", ``force_monitor``.
+attributes. Keys and levels: ``doc/nodes/force_monitor.md``.
 """
 
 import math
