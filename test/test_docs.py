@@ -7,7 +7,9 @@ The documentation stays true: generated pages current, every runnable example ru
 - Every fenced block that follows a ``<!-- runnable -->`` line in the README or a page of
   ``doc/`` runs here: ``sh`` blocks with bash in an empty folder, the package's commands on the
   ``PATH`` (a ``#>`` line is output that must appear), ``python`` blocks with this interpreter;
-  ``<!-- runnable: chain -->`` blocks beside a live irregularity source and dynamics node.
+  ``<!-- runnable: chain -->`` blocks beside a live irregularity source and dynamics node;
+  ``<!-- runnable: pytest -->`` blocks as a test file of their own, under pytest with the kit's
+  fixtures loaded, as the HIL tutorial tells its reader to.
 - The ``docs`` extra of ``setup.py`` and the ``doc_depend`` keys of ``package.xml`` agree.
 """
 
@@ -119,7 +121,7 @@ def test_docs_extra_agrees_with_package_xml():
 
 def test_the_examples_are_found():
     languages = {(language, needs) for _, language, needs, _ in BLOCKS}
-    assert ('sh', None) in languages and ('python', 'chain') in languages, languages
+    assert {('sh', None), ('python', 'chain'), ('python', 'pytest')} <= languages, languages
 
 
 def _expected_lines(code):
@@ -159,3 +161,18 @@ def test_runnable_example_beside_a_live_chain(tmp_path, start_node, ros_env, nam
     # One peak per axle, in newtons.
     assert re.fullmatch(r"\{1: '\d+ N', 2: '\d+ N', 3: '\d+ N', 4: '\d+ N'\}\n",
                         result.stdout), result.stdout
+
+
+@pytest.mark.parametrize('name,language,needs,code',
+                         [block for block in BLOCKS if block[2] == 'pytest'],
+                         ids=[block[0] for block in BLOCKS if block[2] == 'pytest'])
+def test_runnable_test_file(tmp_path, name, language, needs, code):
+    assert language == 'python'
+    (tmp_path / 'conftest.py').write_text("pytest_plugins = ['vt_dynamics.testing.fixtures']\n",
+                                          encoding='utf-8')
+    (tmp_path / 'test_example.py').write_text(code, encoding='utf-8')
+    result = subprocess.run([sys.executable, '-m', 'pytest', '-q', '-s', '-p', 'no:cacheprovider',
+                             'test_example.py'], cwd=tmp_path, env=_environment(),
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, f'{name}: {result.stdout[-3000:]}{result.stderr[-2000:]}'
+    assert re.search(r'^\d+ passed', result.stdout.splitlines()[-1]), result.stdout[-500:]
