@@ -319,7 +319,8 @@ def _unit(descriptor):
     constraint = descriptor.additional_constraints or ''
     if constraint.startswith('unit: '):
         return constraint[len('unit: '):]
-    match = re.search(r'\[([^\]]+)\]', descriptor.description or '')
+    # Table 1 parameters: 'symbol [unit]: what it is'.
+    match = re.match(r'\S+ \[([^\]]+)\]:', descriptor.description or '')
     return match.group(1) if match else ''
 
 
@@ -344,19 +345,24 @@ def node_page(module_name, class_name, context):
 
     tables = option_tables(module)
     vehicle = set(vehicle_parameter_names())
-    grouped = {}
+    vehicle_group = ('The vehicle-track parameters of Table 1, declared by '
+                     '`vt_dynamics.nodes.ros_parameters`')
+    other_group = 'Declared by the node itself or by rclpy'
+    grouped = {f'The `{table}` table of `{home}`': [] for table, home, _ in tables}
+    grouped.update({vehicle_group: [], other_group: []})
     for parameter, value, descriptor in parameters:
-        group = next((f'`{table}` ({home})' for table, home, options in tables
+        group = next((f'The `{table}` table of `{home}`' for table, home, options in tables
                       if parameter in options), None)
         if group is None:
-            group = ('vehicle-track parameters (`nodes/ros_parameters.py`, Table 1)'
-                     if parameter in vehicle else 'declared by the node itself or by rclpy')
-        grouped.setdefault(group, []).append((parameter, value, descriptor))
+            group = vehicle_group if parameter in vehicle else other_group
+        grouped[group].append((parameter, value, descriptor))
     lines += ['', '### Parameters', '',
               'Read from the node as declared: its defaults and descriptors (what `ros2 param '
               'describe` shows). *dynamic*: can be set on the running node.', '']
     for group, items in grouped.items():
-        lines += [f'From {group}:', '',
+        if not items:
+            continue
+        lines += [f'{group}:', '',
                   '| parameter | default | unit | range | | description |',
                   '|---|---|---|---|---|---|']
         for parameter, value, descriptor in items:
@@ -387,7 +393,8 @@ def node_pages():
     from vt_dynamics.ros.domain import allocate_domain_id
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     context = Context()
-    rclpy.init(context=context, domain_id=allocate_domain_id())
+    rclpy.init(args=['--ros-args', '--log-level', 'warn'], context=context,
+               domain_id=allocate_domain_id())
     try:
         return {GENERATED / f'{module.rsplit(".", 1)[1]}.md':
                 node_page(module, class_name, context)

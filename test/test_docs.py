@@ -77,11 +77,11 @@ def test_node_pages_come_from_each_node_s_own_option_table():
               'force_monitor': 'PARAMETERS'}
     for node, table in tables.items():
         text = (DOC / 'generated' / f'{node}.md').read_text(encoding='utf-8')
-        assert f'From `{table}` (vt_dynamics.nodes.{node})' in text, node
+        assert f'The `{table}` table of `vt_dynamics.nodes.{node}`:' in text, node
         assert (DOC / 'nodes' / f'{node}.md').read_text(encoding='utf-8').count(
             f'generated/{node}.md') == 1
     monitor = (DOC / 'generated' / 'force_monitor.md').read_text(encoding='utf-8')
-    assert '`RATE_OPTIONS` (vt_dynamics.nodes.rate_diagnostics)' in monitor
+    assert 'The `RATE_OPTIONS` table of `vt_dynamics.nodes.rate_diagnostics`:' in monitor
     assert 'only with `track_quality:=true`' in monitor
     node = (DOC / 'generated' / 'dynamics_node.md').read_text(encoding='utf-8')
     assert '`/wheel_force/axle_1` .. `/wheel_force/axle_4` (4)' in node
