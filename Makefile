@@ -9,7 +9,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
 export MPLBACKEND ?= Agg
 
-.PHONY: venv demo test test-busy test-all lint docs docs-check study validation bench clean
+.PHONY: venv demo test test-busy test-all lint docs docs-check rosdoc2 study validation bench clean
 
 venv: $(STAMP)
 
@@ -49,6 +49,15 @@ docs: $(DOCS_STAMP)
 	$(BIN)/python doc/generate.py
 	$(BIN)/sphinx-build -W --keep-going -b html doc doc/_build/html $(ARGS)
 	@echo 'docs: doc/_build/html/index.html'
+
+# The same pages built the ROS 2 way (rosdoc2 from the package index, run from .venv/bin: it
+# calls sphinx-apidoc by name). Output: docs_output/vt_dynamics/index.html. Its build folders
+# are marked AMENT_IGNORE so that the linters (test_flake8) skip its generated conf.py.
+rosdoc2: $(DOCS_STAMP)
+	$(BIN)/python -c 'import rosdoc2' 2>/dev/null || $(BIN)/pip install rosdoc2
+	PATH=$(abspath $(BIN)):$$PATH $(BIN)/rosdoc2 build --package-path . $(ARGS)
+	touch docs_build/AMENT_IGNORE docs_output/AMENT_IGNORE cross_reference/AMENT_IGNORE
+	@echo 'rosdoc2: docs_output/vt_dynamics/index.html'
 
 # Fails when a generated page or README block is stale (test/test_docs.py runs the same).
 docs-check: $(STAMP)
