@@ -22,7 +22,9 @@ import xml.etree.ElementTree as ElementTree
 
 import pytest
 
-REPOSITORY = Path(__file__).resolve().parents[1]
+#: The repository root: the folder of package.xml above this file (wherever test/ puts it).
+REPOSITORY = next(path for path in Path(__file__).resolve().parents
+                  if (path / 'package.xml').exists())
 DOC = REPOSITORY / 'doc'
 README = REPOSITORY / 'README.md'
 #: ``docs`` extra distribution -> its rosdep key (``doc_depend`` of package.xml).
