@@ -282,10 +282,10 @@ def main():
 
 
 def _readme(lines):
-    """Write the README's block (the figures as printed); return RESULTS.md's section body."""
+    """Write the bags page's block (the figures as printed); return RESULTS.md's section body."""
     import results
     command = ' '.join(['python', 'benchmarks/bench_bag_writer.py'] + sys.argv[1:])
-    results.write_block(results.README, 'bench_bag_writer', results.text_block(lines) + (
+    results.write_block(results.BAGS_PAGE, 'bench_bag_writer', results.text_block(lines) + (
         f'\n\nWritten by `{command}` on {results.utc_stamp()} (the machine and its load: '
         '`benchmarks/RESULTS.md`).'))
     return results.text_block(lines)
