@@ -8,7 +8,8 @@ from ruamel.yaml import YAML
 
 from vt_dynamics.io.bags import (bag_summary, BagError, BagWriter, FORCE_TOPICS,
                                  iter_raw_messages, read_forces, read_irregularity,
-                                 write_forces, write_irregularity)
+                                 read_raw_topic, write_forces, write_irregularity)
+from vt_dynamics.io.cdr import encode_point_stamped
 from vt_dynamics.io.recording import RecordingWriter
 
 N_SAMPLES = 50
@@ -208,3 +209,48 @@ def test_recording_writer_readable_before_close(tmp_path, storage):
     assert bag_summary(tmp_path / 'rec')['message_count'] == 30
     writer.close()
     np.testing.assert_array_equal(read_irregularity(tmp_path / 'rec')[0], _samples()[0])
+
+
+def _rosbags_messages(path, topic):
+    """The topic's (bag time, bytes) through rosbags' own reader: the reference."""
+    return [(stamp_ns, data) for _, _, stamp_ns, data in iter_raw_messages(path, [topic])]
+
+
+def _as_pairs(times, messages):
+    rows = ([row.tobytes() for row in messages] if isinstance(messages, np.ndarray)
+            else [bytes(message) for message in messages])
+    return list(zip(times.tolist(), rows))
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_fast_topic_reading_equals_rosbags(tmp_path, storage):
+    """Same messages, same order: one-topic chunks, interleaved topics, many chunks."""
+    rng = np.random.default_rng(2)
+    count = 30_000  # several 1 MiB chunks of the force topics
+    stamps_ns = T0_NS + DT_NS * np.arange(count, dtype=np.int64)
+    forces_n = rng.standard_normal((count, 4)) * 1e3
+    with BagWriter(tmp_path / 'bag', storage=storage) as bag:
+        write_irregularity(bag, stamps_ns, 0.25 * np.arange(count), 1e-3 * rng.standard_normal(
+            count))
+        write_forces(bag, stamps_ns, forces_n)
+        # A message of another size (frame id 'track_b') late on the input topic: its chunk
+        # is walked record by record.
+        bag.write_raw('/track/irregularity', int(stamps_ns[-1]) + 1, encode_point_stamped(
+            int(stamps_ns[-1]) + 1, 1.0, 0.0, 0.0, frame_id='track_b'))
+    for topic in ('/track/irregularity', FORCE_TOPICS[2]):
+        times, messages = read_raw_topic(tmp_path / 'bag', topic, 'geometry_msgs/msg/'
+                                         + ('PointStamped' if 'track' in topic
+                                            else 'WrenchStamped'))
+        assert _as_pairs(times, messages) == _rosbags_messages(tmp_path / 'bag', topic)
+    # A recording closes its chunks at every flush: chunks of different lengths.
+    messages = _rosbags_messages(tmp_path / 'bag', '/track/irregularity')
+    writer = RecordingWriter(tmp_path / 'rec', storage=storage)
+    writer.add_topic('/track/irregularity', 'geometry_msgs/msg/PointStamped')
+    for index, (stamp_ns, data) in enumerate(messages):
+        writer.write_raw('/track/irregularity', stamp_ns, data)
+        if index % 997 == 0:
+            writer.flush()
+    writer.close()
+    times, read = read_raw_topic(tmp_path / 'rec', '/track/irregularity',
+                                 'geometry_msgs/msg/PointStamped')
+    assert _as_pairs(times, read) == messages

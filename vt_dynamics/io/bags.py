@@ -364,17 +364,48 @@ def read_irregularity(path, topic=IRREGULARITY_TOPIC):
         Missing/unreadable bag, topic missing or of another type, stamps going backwards.
 
     """
-    with _Reading(path) as bag:
-        # Raw bytes, decoded in bulk: rosbags' per-message deserialisation cost more than
-        # everything else that ``process`` does with a sample.
-        raw = [bytes(data) for _, _, data in bag.reader.messages(
-            connections=bag.connections_of(topic, IRREGULARITY_TYPE))]
+    _, messages = read_raw_topic(path, topic, IRREGULARITY_TYPE)
+    return decode_irregularity(path, topic, messages)
+
+
+def decode_irregularity(path, topic, messages):
+    """Decode the raw PointStamped ``messages`` of ``topic`` as :func:`read_irregularity`."""
     try:
-        stamps_ns, chainage, height = decode_point_stamped_many(raw)
+        stamps_ns, chainage, height = decode_point_stamped_many(messages)
     except CdrError as exc:
         raise BagError(f'{topic} in {str(path)!r}: malformed message ({exc})') from None
     _check_increasing(topic, stamps_ns)
     return stamps_ns, chainage, height
+
+
+def read_raw_topic(path, topic, msgtype):
+    """
+    Read the serialised messages of one topic, checking it exists with ``msgtype``.
+
+    Indexed mcap bags are read chunk by chunk with numpy (:func:`.mcap_batch.read_topic`:
+    rosbags' per-message reading cost more than everything else ``process`` does with a
+    sample); anything else through rosbags. Both give the same messages in the same order.
+
+    Returns
+    -------
+    bag_times_ns : numpy.ndarray
+        Bag (log) times [ns], int64, shape (n,).
+    messages : numpy.ndarray or list of bytes
+        The serialised messages: a (n, size) uint8 table when they are all one size.
+
+    """
+    with _Reading(path) as bag:
+        connections = bag.connections_of(topic, msgtype)
+        fast = None
+        if len(bag.reader.readers) == 1:
+            fast = mcap_batch.read_topic(bag.reader.readers[0], topic)
+        if fast is not None:
+            return fast
+        times, messages = [], []
+        for _, bag_time_ns, data in bag.reader.messages(connections=connections):
+            times.append(bag_time_ns)
+            messages.append(bytes(data))
+    return np.array(times, dtype=np.int64), messages
 
 
 def read_forces(path, topics=FORCE_TOPICS):

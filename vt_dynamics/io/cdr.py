@@ -76,13 +76,13 @@ def decode_point_stamped_many(messages):
     Read many serialised ``geometry_msgs/PointStamped`` into arrays, vectorised when it can.
 
     Messages of one writer share their layout (the same frame id, hence length and offsets),
-    so they are read as one numpy array at fixed offsets; otherwise each is read by
+    so they are read as one numpy table at fixed offsets; otherwise each is read by
     :func:`decode_point_stamped`. Both give the same values.
 
     Parameters
     ----------
-    messages : sequence of bytes
-        The serialised messages.
+    messages : sequence of bytes or numpy.ndarray
+        The serialised messages, or a (n, size) uint8 table of same-size ones.
 
     Returns
     -------
@@ -100,27 +100,37 @@ def decode_point_stamped_many(messages):
     count = len(messages)
     if count == 0:
         return np.empty(0, dtype=np.int64), np.empty(0), np.empty(0)
-    first = bytes(messages[0])
+    if isinstance(messages, np.ndarray):
+        table = messages
+    elif all(len(message) == len(messages[0]) for message in messages):
+        table = np.frombuffer(b''.join(messages), dtype=np.uint8).reshape(count, -1)
+    else:
+        table = None
+    decoded = None if table is None else _point_table(table)
+    if decoded is not None:
+        return decoded
+    rows = [decode_point_stamped(bytes(message)) for message in messages]
+    return (np.array([row[0] for row in rows], dtype=np.int64),
+            np.array([row[1] for row in rows], dtype=float),
+            np.array([row[3] for row in rows], dtype=float))
+
+
+def _point_table(table):
+    """(stamps, x, z) of a table of little-endian PointStamped of one layout, or None."""
+    first = table[0].tobytes()
     kind, _, offset = _header(first)
-    size = len(first)
-    prefix = first[:_HEADER_SIZE + offset]
-    if (kind == _LITTLE and size == _HEADER_SIZE + offset + 24
-            and all(len(message) == size for message in messages)):
-        table = np.frombuffer(b''.join(messages), dtype=np.uint8).reshape(count, size)
-        # The same encapsulation and frame id (length and text) in every message.
-        layout = np.frombuffer(prefix, dtype=np.uint8)
-        if (table[:, :4] == layout[:4]).all() and (
-                table[:, 12:len(prefix)] == layout[12:]).all():
-            stamp = np.ascontiguousarray(table[:, 4:12]).view('<i4')
-            seconds = stamp[:, 0].astype(np.int64)
-            nanoseconds = stamp[:, 1].view('<u4').astype(np.int64)
-            values = np.ascontiguousarray(table[:, len(prefix):]).view('<f8')
-            return (seconds * NANOSECONDS_PER_SECOND + nanoseconds, values[:, 0].copy(),
-                    values[:, 2].copy())
-    decoded = [decode_point_stamped(message) for message in messages]
-    return (np.array([row[0] for row in decoded], dtype=np.int64),
-            np.array([row[1] for row in decoded], dtype=float),
-            np.array([row[3] for row in decoded], dtype=float))
+    head = _HEADER_SIZE + offset
+    if kind != _LITTLE or table.shape[1] != head + 24:
+        return None
+    layout = table[0]
+    # The same encapsulation and frame id (length and text) in every message.
+    if not ((table[:, :4] == layout[:4]).all() and (table[:, 12:head] == layout[12:head]).all()):
+        return None
+    stamp = np.ascontiguousarray(table[:, 4:12]).view('<i4')
+    seconds = stamp[:, 0].astype(np.int64)
+    nanoseconds = stamp[:, 1].view('<u4').astype(np.int64)
+    values = np.ascontiguousarray(table[:, head:]).view('<f8')
+    return seconds * NANOSECONDS_PER_SECOND + nanoseconds, values[:, 0].copy(), values[:, 2].copy()
 
 
 def decode_wrench_force_z(data):

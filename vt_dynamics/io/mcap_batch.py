@@ -18,10 +18,11 @@ tests compare the files with those of the per-message path.
 
 from collections import defaultdict
 from io import BytesIO
+import struct
 
 import numpy as np
 from rosbags.rosbag2.enums import CompressionMode
-from rosbags.rosbag2.storage_mcap import McapWriter, PendingChunk
+from rosbags.rosbag2.storage_mcap import decompress, McapReader, McapWriter, PendingChunk
 
 #: rosbags closes a chunk as soon as its records exceed this size [bytes].
 CHUNK_LIMIT_BYTES = 2**20
@@ -241,3 +242,128 @@ class _Batch:
         for column, entries in self._entries(first, last, position, held):
             pending.msgs[self.connections[column].id].extend(map(tuple, entries.tolist()))
         pending.bio.write(memoryview(self.flat)[position:])
+
+
+# ---- reading ----
+
+_RECORD_HEAD = struct.Struct('<BQ')
+_MESSAGE_HEAD = struct.Struct('<HIQQ')
+
+
+def _chunk_messages(raw, channel_ids):
+    """
+    The messages of ``channel_ids`` in one decompressed chunk: (log times, data).
+
+    A chunk of one topic's same-size messages (what the project's writers and rosbag2's
+    recorder produce for a fixed-layout topic) is read as one strided table; any other is
+    walked record by record. Data come back as a (n, size) uint8 table or a list of bytes.
+    """
+    # Records before the first message (a writer puts its schemas and channels there).
+    begin = 0
+    while begin + 9 <= len(raw) and raw[begin] != _OP_MESSAGE:
+        begin += 9 + _RECORD_HEAD.unpack_from(raw, begin)[1]
+    if begin + 9 <= len(raw):
+        size = 9 + int.from_bytes(raw[begin + 1:begin + 9], 'little')
+        if size > MESSAGE_RECORD_OVERHEAD and (len(raw) - begin) % size == 0:
+            table = np.frombuffer(raw, dtype=np.uint8, offset=begin).reshape(-1, size)
+            if (table[:, 0] == _OP_MESSAGE).all() and (table[:, 1:9] == table[0, 1:9]).all():
+                channels = np.ascontiguousarray(table[:, 9:11]).view('<u2')[:, 0]
+                times = np.ascontiguousarray(table[:, 15:23]).view('<u8')[:, 0]
+                keep = np.isin(channels, list(channel_ids))
+                return times[keep].astype(np.int64), table[keep, MESSAGE_RECORD_OVERHEAD:]
+    times, data, position = [], [], 0
+    while position < len(raw):
+        opcode, length = _RECORD_HEAD.unpack_from(raw, position)
+        start = position + 9
+        if opcode == _OP_MESSAGE:
+            channel, _, log_time, _ = _MESSAGE_HEAD.unpack_from(raw, start)
+            if channel in channel_ids:
+                times.append(log_time)
+                data.append(raw[start + 22:start + length])
+        position = start + length
+    if data and all(len(item) == len(data[0]) for item in data):
+        data = np.frombuffer(b''.join(data), dtype=np.uint8).reshape(len(data), -1)
+    return np.array(times, dtype=np.int64), data
+
+
+def read_topic(reader, topic):
+    """
+    Read one topic's raw messages of an opened rosbags bag in its order, fast; or None.
+
+    The same messages in the same order as rosbags' ``messages()`` (storages one after
+    another; within one, chunks merged by log time, then chunk offset, each chunk sorted by
+    log time), without a Python object per message where a chunk holds same-size messages.
+    Chunks are decompressed and checked by rosbags' own ``decompress``.
+
+    Parameters
+    ----------
+    reader : rosbags.rosbag2.Reader
+        An opened rosbags reader of one bag (a folder or a bare ``.mcap`` file).
+    topic : str
+        The topic.
+
+    Returns
+    -------
+    tuple or None
+        (bag times [ns], int64 (n,); data: a (n, size) uint8 table or a list of bytes), or
+        None when the bag is not indexed mcap without per-message compression (then read it
+        with rosbags).
+
+    """
+    inner = getattr(reader, 'storage', reader)  # a bag folder's files, or one bare file
+    storages = getattr(inner, 'storages', None) or [inner]
+    if getattr(reader, 'compression_mode', None) == 'message' or any(
+            not isinstance(storage, McapReader) or not storage.chunks for storage in storages):
+        return None
+    times, parts = [], []
+    for storage in storages:
+        channel_ids = {conn.id for conn in storage.connections if conn.topic == topic}
+        chunk_times, chunk_parts, offsets = [], [], []
+        for chunk in storage.chunks:
+            if not channel_ids & set(chunk.channel_count):
+                continue
+            stamps, data = _chunk_messages(_chunk_bytes(storage, chunk), channel_ids)
+            order = np.argsort(stamps, kind='stable')
+            chunk_times.append(stamps[order])
+            chunk_parts.append(_rows(data, order))
+            offsets.append(np.full(order.size, chunk.chunk_start_offset, dtype=np.int64))
+        if not chunk_times:
+            continue
+        storage_times = np.concatenate(chunk_times)
+        # rosbags merges a storage's chunks by (log time, chunk offset), stable.
+        order = np.lexsort((np.concatenate(offsets), storage_times))
+        times.append(storage_times[order])
+        parts.append(_rows(_join(chunk_parts), order))
+    if not times:
+        return np.empty(0, dtype=np.int64), []
+    return np.concatenate(times), _join(parts)
+
+
+def _chunk_bytes(storage, chunk):
+    """The decompressed, checked records of one chunk of a rosbags ``McapReader``."""
+    storage.bio.seek(chunk.chunk_start_offset + 9 + 24)
+    crc = int.from_bytes(storage.bio.read(4), 'little')
+    storage.bio.seek(chunk.chunk_start_offset + 9 + 40 + len(chunk.compression))
+    return decompress(storage.bio.read(chunk.compressed_size), chunk.compression,
+                      chunk.uncompressed_size, crc)
+
+
+def _rows(data, order):
+    """Rows ``order`` of a table or a list of bytes."""
+    if isinstance(data, np.ndarray):
+        return data[order]
+    return [data[i] for i in order.tolist()]
+
+
+def _join(parts):
+    """Concatenate tables of one width into a table, anything else into a list of bytes."""
+    if all(isinstance(part, np.ndarray) for part in parts) and len(
+            {part.shape[1] for part in parts}) == 1:
+        return np.concatenate(parts)
+    joined = []
+    for part in parts:
+        if isinstance(part, np.ndarray):
+            joined.extend(row.tobytes() for row in part)
+        else:
+            joined.extend(bytes(item) for item in part)
+    return joined

@@ -18,8 +18,8 @@ from vt_dynamics import contract
 from vt_dynamics.files import atomic_output
 from vt_dynamics.io.bags import ACCELERATION_TOPICS, BagError, BagWriter, FORCE_TOPICS
 from vt_dynamics.io.bags import FORCE_TYPE
-from vt_dynamics.io.bags import IRREGULARITY_TOPIC, IRREGULARITY_TYPE, iter_raw_messages
-from vt_dynamics.io.bags import read_irregularity
+from vt_dynamics.io.bags import decode_irregularity, IRREGULARITY_TOPIC, IRREGULARITY_TYPE
+from vt_dynamics.io.bags import read_raw_topic
 from vt_dynamics.io.cdr import encode_accel_stamped_array, encode_wrench_stamped_array
 from vt_dynamics.model.engine import DEFAULT_SUBSTEPS, InputLimits, StreamingEngine
 
@@ -189,12 +189,14 @@ def run_bag(in_bag, out_bag, params, rate_hz=1000.0, topic=IRREGULARITY_TOPIC,
     for output in (out_bag, csv_path):
         if output is not None and Path(output).exists() and not overwrite:
             raise BagError(f'output {str(output)!r} exists (use --overwrite)')
-    stamps, chainage, z_up = read_irregularity(in_bag, topic)
+    # Read once: the samples for the engine and the raw messages for the output's copy.
+    raw_input = read_raw_topic(in_bag, topic, IRREGULARITY_TYPE)
+    stamps, chainage, z_up = decode_irregularity(in_bag, topic, raw_input[1])
     events = []
     forces_stamps, forces, accelerations, engine = compute_outputs(
         stamps, chainage, z_up, params, rate_hz, limits, progress, events, substeps)
     if out_bag is not None:
-        write_force_bag(in_bag, out_bag, forces_stamps, forces, accelerations, topic, storage,
+        write_force_bag(raw_input, out_bag, forces_stamps, forces, accelerations, topic, storage,
                         overwrite)
     if csv_path is not None:
         write_forces_csv(csv_path, forces_stamps, forces)
@@ -241,8 +243,11 @@ def write_force_bag(in_bag, out_bag, forces_stamps, forces, accelerations,
 
     Parameters
     ----------
-    in_bag, out_bag : str or pathlib.Path
-        Input bag; output bag folder (written atomically).
+    in_bag : str or pathlib.Path or tuple
+        Input bag, or its ``topic`` already read: (bag times [ns], messages) as
+        :func:`~vt_dynamics.io.bags.read_raw_topic` returns them.
+    out_bag : str or pathlib.Path
+        Output bag folder (written atomically).
     forces_stamps : numpy.ndarray
         Output stamps [ns], shape (m,).
     forces, accelerations : numpy.ndarray
@@ -277,15 +282,16 @@ def write_force_bag(in_bag, out_bag, forces_stamps, forces, accelerations,
 
 def _copy_messages(bag, in_bag, topic):
     """Copy ``topic``'s messages of ``in_bag`` at their bag times, in one batch if same-size."""
-    times, messages = [], []
-    for _, _, bag_time_ns, data in iter_raw_messages(in_bag, topics=[topic]):
-        times.append(bag_time_ns)
-        messages.append(data)
+    times, messages = in_bag if isinstance(in_bag, tuple) else read_raw_topic(
+        in_bag, topic, IRREGULARITY_TYPE)
+    if isinstance(messages, np.ndarray):
+        bag.write_columns([topic], times, [messages])
+        return
     if messages and all(len(data) == len(messages[0]) for data in messages):
         column = np.frombuffer(b''.join(messages), dtype=np.uint8).reshape(len(messages), -1)
         bag.write_columns([topic], times, [column])
         return
-    for bag_time_ns, data in zip(times, messages):
+    for bag_time_ns, data in zip(times.tolist(), messages):
         bag.write_raw(topic, bag_time_ns, data)
 
 
