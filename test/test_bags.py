@@ -212,7 +212,7 @@ def test_recording_writer_readable_before_close(tmp_path, storage):
 
 
 def _rosbags_messages(path, topic):
-    """The topic's (bag time, bytes) through rosbags' own reader: the reference."""
+    """Return the topic's (bag time, bytes) through rosbags' own reader: the reference."""
     return [(stamp_ns, data) for _, _, stamp_ns, data in iter_raw_messages(path, [topic])]
 
 

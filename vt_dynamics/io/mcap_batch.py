@@ -252,7 +252,7 @@ _MESSAGE_HEAD = struct.Struct('<HIQQ')
 
 def _chunk_messages(raw, channel_ids):
     """
-    The messages of ``channel_ids`` in one decompressed chunk: (log times, data).
+    Return the messages of ``channel_ids`` in one decompressed chunk: (log times, data).
 
     A chunk of one topic's same-size messages (what the project's writers and rosbag2's
     recorder produce for a fixed-layout topic) is read as one strided table; any other is
@@ -340,7 +340,7 @@ def read_topic(reader, topic):
 
 
 def _chunk_bytes(storage, chunk):
-    """The decompressed, checked records of one chunk of a rosbags ``McapReader``."""
+    """Return the decompressed, checked records of one chunk of a rosbags ``McapReader``."""
     storage.bio.seek(chunk.chunk_start_offset + 9 + 24)
     crc = int.from_bytes(storage.bio.read(4), 'little')
     storage.bio.seek(chunk.chunk_start_offset + 9 + 40 + len(chunk.compression))

@@ -16,9 +16,8 @@ import numpy as np
 
 from vt_dynamics import contract
 from vt_dynamics.files import atomic_output
-from vt_dynamics.io.bags import ACCELERATION_TOPICS, BagError, BagWriter, FORCE_TOPICS
-from vt_dynamics.io.bags import FORCE_TYPE
-from vt_dynamics.io.bags import decode_irregularity, IRREGULARITY_TOPIC, IRREGULARITY_TYPE
+from vt_dynamics.io.bags import ACCELERATION_TOPICS, BagError, BagWriter, decode_irregularity
+from vt_dynamics.io.bags import FORCE_TOPICS, FORCE_TYPE, IRREGULARITY_TOPIC, IRREGULARITY_TYPE
 from vt_dynamics.io.bags import read_raw_topic
 from vt_dynamics.io.cdr import encode_accel_stamped_array, encode_wrench_stamped_array
 from vt_dynamics.model.engine import DEFAULT_SUBSTEPS, InputLimits, StreamingEngine
