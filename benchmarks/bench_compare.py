@@ -20,7 +20,8 @@ checkout (ratios, not absolute times: those drift on shared machines). Figures:
 
 A figure of this checkout more than ``--worse`` (default 1.3) times worse than a baseline's is
 flagged ``WORSE``: say so in the commit message and the README. ``--fail`` makes that exit 1.
-Writes its section of ``benchmarks/RESULTS.md``.
+Writes its section of ``benchmarks/RESULTS.md`` and the ``bench_compare`` block of the README and
+of ``doc/performance.md``.
 
 Usage::
 
@@ -170,6 +171,9 @@ ROWS = (
 )
 
 
+INFORMATIONAL = ('topics', 'bag_mb', 'monitor_cpu_percent')
+
+
 def table(medians, names, worse):
     """Return the comparison as Markdown lines, and the figures flagged worse than ``worse``."""
     head = medians[HEAD]
@@ -187,7 +191,9 @@ def table(medians, names, worse):
                 continue
             # "x faster/better": > 1 when this checkout is better than that build.
             gain = value / head[key] if not higher_better else head[key] / value
-            if key in ('topics', 'bag_mb') or name.startswith('rclpy'):
+            # Informational rows: sizes, the floor, and the monitor (this checkout's monitor
+            # in every run: it differs only by what each build's node publishes for it).
+            if key in INFORMATIONAL or name.startswith('rclpy'):
                 cells.append(f'{value:.4g}')
                 continue
             cells.append(f'{value:.4g} ({gain:.2f}x)')
@@ -222,6 +228,7 @@ def main(argv=None):
     parser.add_argument('--fail', action='store_true', help='exit 1 if a figure is WORSE')
     args = parser.parse_args(argv)
     args.base = args.base or list(DEFAULT_BASES)
+    load_before = os.getloadavg()[0]
     use_localhost_discovery()
     with tempfile.TemporaryDirectory(prefix='bench-compare-') as tmp:
         folder = Path(tmp)
@@ -248,6 +255,12 @@ def main(argv=None):
     for line in flagged:
         print(line)
     print(f'load average after the run {os.getloadavg()[0]:.2f}')
+    written = (f'Written by `python benchmarks/bench_compare.py {" ".join(sys.argv[1:])}`'.rstrip()
+               + f' on {results.utc_stamp()}, {args.rounds} alternated rounds, load average '
+               f'{load_before:.2f} before (every figure: `benchmarks/RESULTS.md`).')
+    summary = '\n'.join(lines + [''] + flagged + ([''] if flagged else []) + [written])
+    results.write_block(results.README, 'bench_compare', summary)
+    results.write_block(results.PERFORMANCE_PAGE, 'bench_compare', summary)
     return 1 if flagged and args.fail else 0
 
 

@@ -51,8 +51,9 @@ CARBODY_POINTS = ('front', 'centre', 'rear')
 ACCELERATION_TOPICS = tuple(f'carbody/acceleration/{point}' for point in CARBODY_POINTS)
 #: How documentation and parameter descriptions name any one of them.
 ACCELERATION_TOPIC_FAMILY = 'carbody/acceleration/front|centre|rear'
-#: The three points, every published step of one input sample per message (see io/cdr.py):
-#: what the force monitor's ride comfort takes (one message per sample, not three per step).
+#: The three points, every published step, up to 50 consecutive steps per message (fewer at a
+#: segment's end or after 50 ms of wall time; see io/cdr.py): what the force monitor's ride
+#: comfort takes (one message per 50 ms, not three per step).
 ACCELERATION_BATCH_TOPIC = 'carbody/acceleration/batch'
 #: The force monitor's ride comfort per point, measured over its window and predicted
 #: (``std_msgs/Float64MultiArray``, labelled: a_wz [m/s^2] and Sperling's Wz [-]).

@@ -54,6 +54,13 @@ WARNING_INTERVAL_S = 5.0
 INPUT_TIMEOUT_S = 2.0
 #: Samples taken per wake-up at most, so the executor is serviced between batches.
 TAKE_BATCH = 256
+#: Output steps per ``carbody/acceleration/batch`` message (50 ms at 1 kHz), or fewer when a
+#: segment ends or the oldest pending step waited ACCELERATION_BATCH_AGE_S: the ride comfort
+#: works on a window of seconds, and a message per input sample made its decoding and the
+#: node's extra publish a third of the monitor's CPU at real time (measured).
+ACCELERATION_BATCH_STEPS = 50
+#: Wall time after which pending acceleration steps go out anyway [s].
+ACCELERATION_BATCH_AGE_S = 0.05
 
 
 def _qos_options(prefix, topic, keep_all_effect):
@@ -183,6 +190,9 @@ class DynamicsNode(Node):
         self._acceleration_batch_publisher = self.create_publisher(
             JointTrajectory, contract.ACCELERATION_BATCH_TOPIC, output_qos)
         self.acceleration_batch_messages = 0
+        #: Acceleration steps not yet published on the batch topic: (stamps, rows).
+        self._pending_accelerations = ([], [])
+        self._pending_since_s = None
         self._diagnostics_publisher = self.create_publisher(
             DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         # Taken in bulk with sequence numbers (nodes/streams.py): exact input loss counts.
@@ -218,6 +228,7 @@ class DynamicsNode(Node):
         """
         self._service = service
         if not self._input.wait(timeout_s):
+            self._flush_old_accelerations()
             return 0
         taken = self._input.take(0, TAKE_BATCH)
         samples = []  # decoded (stamp, chainage, z) since the last loss mark
@@ -237,7 +248,14 @@ class DynamicsNode(Node):
         if samples:
             self.rates.tick(len(taken), samples[0][0], samples[-1][0])
         self._run_guarded(self._process_many, samples)
+        self._flush_old_accelerations()
         return len(taken)
+
+    def _flush_old_accelerations(self):
+        """Publish pending acceleration steps older than ACCELERATION_BATCH_AGE_S (wall)."""
+        if self._pending_since_s is not None and (
+                time.monotonic() - self._pending_since_s >= ACCELERATION_BATCH_AGE_S):
+            self._run_guarded(lambda _: self._flush_accelerations(), None)
 
     def _run_guarded(self, step, argument):
         """Run ``step(argument)``; an unexpected error resets the engine (a state fault)."""
@@ -262,6 +280,7 @@ class DynamicsNode(Node):
         if output.forces_n.shape[0]:
             self._publish(output.stamps_ns.tolist(), output.forces_n.tolist(),
                           output.accelerations_up_mps2.tolist())
+        self._flush_accelerations()  # the segment ends here
         self._last_step_ns = self._next_publish_ns = None
         self._waiting_logged = self._synchronised_logged = False
 
@@ -346,12 +365,28 @@ class DynamicsNode(Node):
             else:
                 self._batch_publisher.publish(data)
         if published and self._acceleration_batch_publisher.get_subscription_count():
-            self.acceleration_batch_messages += 1
-            self._send(self._acceleration_batch_publisher,
-                       encode_acceleration_batch(batch_stamps, batch_accelerations))
+            pending_stamps, pending_rows = self._pending_accelerations
+            if pending_stamps and batch_stamps[0] != pending_stamps[-1] + decimation_ns:
+                self._flush_accelerations()  # a new segment starts a new message
+            self._pending_accelerations[0].extend(batch_stamps)
+            self._pending_accelerations[1].extend(batch_accelerations)
+            if self._pending_since_s is None:
+                self._pending_since_s = time.monotonic()
+            if len(self._pending_accelerations[0]) >= ACCELERATION_BATCH_STEPS:
+                self._flush_accelerations()
         self._last_step_ns = last
         self._next_publish_ns = next_publish
         self.published_steps += published
+
+    def _flush_accelerations(self):
+        """Publish the pending acceleration steps as one batch message (if any)."""
+        stamps, rows = self._pending_accelerations
+        self._pending_accelerations = ([], [])
+        self._pending_since_s = None
+        if stamps:
+            self.acceleration_batch_messages += 1
+            self._send(self._acceleration_batch_publisher,
+                       encode_acceleration_batch(stamps, rows))
 
     def _send(self, publisher, data):
         if self._lossless_output:
@@ -385,6 +420,7 @@ class DynamicsNode(Node):
 
     # ---- service and parameters ----
     def _on_reset(self, request, response):
+        self._flush_accelerations()
         self.engine.reset()
         self._last_step_ns = self._next_publish_ns = None
         self._waiting_logged = self._synchronised_logged = False
