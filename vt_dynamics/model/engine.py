@@ -60,6 +60,42 @@ SCALAR_SCAN_MAX_SAMPLES = 8
 SCAN_CHUNK_SAMPLES = 4096
 
 
+#: Stamps are int64 nanoseconds (ROS time as the node decodes it); others are refused.
+_INT64_RANGE = (-2**63, 2**63 - 1)
+
+
+def _stamp_ns(value):
+    """Return one stamp as an int [ns], or raise ValueError for one that is no int64."""
+    if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+        stamp = int(value)
+    else:
+        as_float = float(value)
+        if not (math.isfinite(as_float) and as_float.is_integer()):
+            raise ValueError(f'stamp_ns = {value!r} is not a whole number of nanoseconds')
+        stamp = int(as_float)
+    if not _INT64_RANGE[0] <= stamp <= _INT64_RANGE[1]:
+        raise ValueError(f'stamp_ns = {value!r} is outside the int64 range of ROS stamps')
+    return stamp
+
+
+def _stamps_ns(values):
+    """Return stamps as a 1-D int64 array [ns], or raise ValueError naming the first bad one."""
+    array = np.atleast_1d(np.asarray(values))
+    if array.dtype.kind in 'iub':
+        if array.dtype.kind == 'u' and array.size and array.max() > _INT64_RANGE[1]:
+            raise ValueError(f'stamps_ns: {int(array.max())!r} is outside the int64 range')
+        return array.astype(np.int64)
+    as_float = array.astype(float)
+    bad = ~np.isfinite(as_float)
+    bad[~bad] = (as_float[~bad] != np.round(as_float[~bad])) | (
+        np.abs(as_float[~bad]) >= 2.0**63)
+    if bad.any():
+        index = int(np.flatnonzero(bad)[0])
+        raise ValueError(f'stamps_ns[{index}] = {array.ravel()[index]!r} is not a whole number '
+                         'of nanoseconds in the int64 range')
+    return as_float.astype(np.int64)
+
+
 class StreamingEngine:
     """
     Irregularity samples in, per-axle dynamic wheel forces out, on a fixed time grid.
@@ -151,7 +187,7 @@ class StreamingEngine:
         EngineOutput
 
         """
-        stamp_ns, chainage_m, z_up_m = int(stamp_ns), float(chainage_m), float(z_up_m)
+        stamp_ns, chainage_m, z_up_m = _stamp_ns(stamp_ns), float(chainage_m), float(z_up_m)
         last = self.window.last_sample()
         verdict = classify_sample(self.limits, stamp_ns, chainage_m, z_up_m,
                                   last is not None, *(last if last is not None else (0, 0.0)))
@@ -213,7 +249,7 @@ class StreamingEngine:
         EngineOutput
 
         """
-        stamps = np.atleast_1d(np.asarray(stamps_ns, dtype=np.int64))
+        stamps = _stamps_ns(stamps_ns)
         chainage = np.atleast_1d(np.asarray(chainage_m, dtype=float))
         z_up = np.atleast_1d(np.asarray(z_up_m, dtype=float))
         if not stamps.shape == chainage.shape == z_up.shape or stamps.ndim != 1:
