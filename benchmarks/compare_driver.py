@@ -9,8 +9,9 @@ are used, with a fallback where an older build named them differently.
 Measures:
 
 - ``engine``: the engine fed the bag's samples the way that build's ``process`` feeds it
-  (``compute_outputs`` / ``compute_forces`` with their defaults): CPU [s] and us per input
-  sample; and the live call, ``push_sample`` one sample at a time over the first 20,000.
+  (``compute_outputs`` / ``compute_forces`` with their defaults), after a warm-up run on the
+  first 2,000 samples: CPU [s] and us per input sample; and the live call, ``push_sample`` one
+  sample at a time over the first 20,000.
 - ``writer``: the output bag written from given outputs by that build's writer: CPU [s] and
   messages per CPU second (input copy plus every force and acceleration message it writes).
 - ``summary``: the many-bag path's per-bag work with ``--summary-only`` (read, engine,
@@ -49,6 +50,8 @@ def measure_engine(bag):
     from vt_dynamics.model.parameters import VehicleTrackParameters
     params = VehicleTrackParameters()
     stamps, chainage, z_up = read_irregularity(bag)
+    # Warm up first (imports, the model's modes, BLAS): the figure is the cost per sample.
+    _engine_outputs(processing, params, stamps[:2000], chainage[:2000], z_up[:2000])
     started = time.process_time()
     out_stamps, _, _ = _engine_outputs(processing, params, stamps, chainage, z_up)
     offline_s = time.process_time() - started
