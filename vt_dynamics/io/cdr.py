@@ -291,7 +291,7 @@ def _decode_trajectory_batch(data, expected_names, field, field_name):
     :class:`CdrError` for other joint names or a ``field`` sequence of another length.
     """
     reader = _Reader(data)
-    sec, nanosec = reader.read('iI', 4, 1)[0], reader.read('I', 4)[0]
+    sec, nanosec = reader.read('i', 4)[0], reader.read('I', 4)[0]
     first = sec * NANOSECONDS_PER_SECOND + nanosec
     reader.string()
     (n_names,) = reader.read('I', 4)
