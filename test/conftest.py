@@ -1,3 +1,50 @@
-"""Shared pytest configuration: the HIL test-kit fixtures (ros_env, ros_probe, start_node)."""
+"""
+Shared pytest configuration: the HIL test-kit fixtures and the tier markers.
+
+A test's tier is the folder it lives in, and its marker is set here, never by hand:
+
+* ``test/unit/`` -> ``unit``: no ROS process, no ``rclpy.init``, no sleeps (enforced by
+  ``test/unit/conftest.py``); ``slow`` marks the few unit checks that need a long simulated
+  run (``make test-fast`` skips them, ``make test`` runs them);
+* ``test/ros/`` -> ``ros``: live nodes over DDS, each test on its own ``ROS_DOMAIN_ID``;
+* ``test/system/`` -> ``system``: the demo, whole chains, colcon builds, Dask clusters, netns;
+* ``test/lint/`` -> ``linter``.
+
+A test file outside these folders is an error. ``timing`` (set by hand) marks the tests that
+measure real-time pace or CPU share: ``make test`` runs them alone, after the parallel run.
+"""
+
+from pathlib import Path
+
+import pytest
 
 pytest_plugins = ['vt_dynamics.testing.fixtures']
+
+TEST_DIR = Path(__file__).resolve().parent
+#: Folder under test/ -> the marker its tests get.
+TIER_MARKERS = {'unit': 'unit', 'ros': 'ros', 'system': 'system', 'lint': 'linter'}
+
+
+def tier_of(path):
+    """Return the tier marker of the test file at ``path`` (None: not in a tier folder)."""
+    try:
+        parts = Path(path).resolve().relative_to(TEST_DIR).parts
+    except ValueError:
+        return None
+    return TIER_MARKERS.get(parts[0]) if len(parts) > 1 else None
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    """Mark every test by its folder (before ``-m`` selects), refuse tests outside a tier."""
+    misplaced = set()
+    for item in items:
+        tier = tier_of(item.path)
+        if tier is None:
+            misplaced.add(str(item.path))
+            continue
+        item.add_marker(tier)
+    if misplaced:
+        raise pytest.UsageError(
+            'tests outside the tier folders test/{unit,ros,system,lint}/: '
+            + ', '.join(sorted(misplaced)))

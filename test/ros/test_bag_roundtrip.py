@@ -12,16 +12,14 @@ The carbody accelerations are recorded too: decimated the same way, on the same 
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from vt_dynamics import contract
 from vt_dynamics.io.bags import read_accelerations, read_forces, read_irregularity
 from vt_dynamics.testing.measure import latest_status_values
 from vt_dynamics.testing.probe import reliable_qos
 
-pytestmark = pytest.mark.ros
 
-VEHICLE = Path(__file__).resolve().parent.parent / 'config' / 'vehicle.yaml'
+VEHICLE = Path(__file__).resolve().parents[2] / 'config' / 'vehicle.yaml'
 FORCE_TOPICS = [f'/wheel_force/axle_{axle}' for axle in range(1, 5)]
 DECIMATION = 10
 SOURCE = {'track': 'low', 'seed': 11, 'spacing_m': 0.25, 'length_m': 500.0,

@@ -30,9 +30,8 @@ from vt_dynamics.ros.background import InProcessNode
 from vt_dynamics.testing.node_process import NodeProcess
 from vt_dynamics.testing.ros_env import isolated_ros_env
 
-pytestmark = pytest.mark.ros
 
-CONFIG_DIR = Path(__file__).resolve().parent.parent / 'config'
+CONFIG_DIR = Path(__file__).resolve().parents[2] / 'config'
 #: Domain of the processes that must exit during start-up (they publish nothing).
 ERROR_TEST_DOMAIN_ID = 69
 ORIGIN_NS = 1_000_000_000_000

@@ -31,7 +31,6 @@ from vt_dynamics.model.parameters import VehicleTrackParameters
 from vt_dynamics.ros.background import InProcessNode
 from vt_dynamics.testing.measure import count_loss
 
-pytestmark = pytest.mark.ros
 
 LENGTH_M = 20000.0
 SPACING_M = 0.25

@@ -21,7 +21,7 @@ from vt_dynamics.ros.chain import chain_plan, EXECUTABLES, normalise_namespace
 from vt_dynamics.ros.domain import MATCH_SETTLE_S
 import yaml
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / 'config'
 LAUNCH_FILE = ROOT / 'launch' / 'vt_dynamics.launch.py'
 #: Two vehicles at different speeds [m/s].

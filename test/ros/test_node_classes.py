@@ -3,12 +3,10 @@
 import ast
 from pathlib import Path
 
-import pytest
 import rclpy
 
-pytestmark = pytest.mark.ros
 
-NODES_DIR = Path(__file__).resolve().parent.parent / 'vt_dynamics' / 'nodes'
+NODES_DIR = Path(__file__).resolve().parents[2] / 'vt_dynamics' / 'nodes'
 
 
 def _node_attribute_names(domain_id):

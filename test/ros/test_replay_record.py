@@ -13,7 +13,6 @@ import pytest
 
 from vt_dynamics.io.bags import bag_summary, read_irregularity
 
-pytestmark = pytest.mark.ros
 
 TOPIC = '/track/irregularity'
 RATE_HZ = 200.0

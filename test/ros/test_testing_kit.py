@@ -73,7 +73,6 @@ def test_ros_args_formatting():
     assert ros_args() == []
 
 
-@pytest.mark.ros
 def test_child_publisher_seen_and_stopped_by_sigint(ros_probe, start_node):
     counts = ros_probe.collect('/kit/count', 'std_msgs/msg/Int32', qos=10)
     node = start_node(code=PUBLISHER_CODE)
@@ -90,7 +89,6 @@ def test_child_publisher_seen_and_stopped_by_sigint(ros_probe, start_node):
     assert node not in running_processes()
 
 
-@pytest.mark.ros
 def test_node_ignoring_sigint_is_killed(ros_env, tmp_path):
     node = NodeProcess(code=PUBLISHER_CODE, args=['ignore-sigint'], env=ros_env,
                        log_path=tmp_path / 'stubborn.log')

@@ -25,7 +25,7 @@ from vt_dynamics.io.bags import typestore
 from vt_dynamics.testing.node_process import console_script
 from websockets.sync.client import connect
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 #: The subprotocols the client offers: foxglove-sdk's server speaks ``foxglove.sdk.v1``; the
 #: original protocol name (foxglove_bridge) is offered too, as the Foxglove app does.
 SUBPROTOCOLS = ['foxglove.sdk.v1', 'foxglove.websocket.v1']

@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-REPOSITORY = Path(__file__).resolve().parents[1]
+REPOSITORY = Path(__file__).resolve().parents[2]
 COLCON = Path(sys.executable).with_name('colcon')
 
 

@@ -19,7 +19,7 @@ from geometry_msgs.msg import WrenchStamped
 
 from vt_dynamics.testing.node_process import console_script
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 FORCE_TOPICS = [f'/wheel_force/axle_{axle}' for axle in range(1, 5)]
 SPEED_MPS = 250.0 / 3.6
 #: Faster than real time only as far as the dynamics node keeps up on 2 loaded cores.

@@ -30,7 +30,7 @@ from vt_dynamics.model.profile_source import build_profile, build_schedule, rela
 pytest.importorskip('dask.distributed')
 pytest.importorskip('pyarrow')
 
-REPOSITORY = Path(__file__).resolve().parents[1]
+REPOSITORY = Path(__file__).resolve().parents[2]
 PARAMS = VehicleTrackParameters()
 #: Chainage of the first sample [m]: the 600 m bags cross the km 999 / km 1000 boundary.
 ORIGIN_M = 999_700.0

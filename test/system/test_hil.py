@@ -14,13 +14,11 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticStatus
 import numpy as np
-import pytest
 
 from vt_dynamics.model.engine import REJECTION_KINDS
 from vt_dynamics.testing.hil import (concatenate_profiles, HilRun, limits_from_node_params,
                                      ore_profile, Profile, reference_run)
 
-pytestmark = pytest.mark.ros
 
 PERIOD_NS = 1_000_000
 #: Measured p99 latency of the 60 s real-time run (input sample sent -> last of the four

@@ -21,7 +21,6 @@ from vt_dynamics.testing.netns import namespace_support, TwoHostNetwork
 from vt_dynamics.testing.node_process import console_script, NodeProcess, ros_args
 from vt_dynamics.testing.ros_env import isolated_ros_env
 
-pytestmark = pytest.mark.ros
 
 SOURCE = {'track': 'low', 'seed': 21, 'spacing_m': 0.25, 'length_m': 400.0,
           'speed_mps': 250.0 / 3.6, 'stamp_origin_s': 100.0, 'time_scale': 1.0,

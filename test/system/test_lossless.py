@@ -19,7 +19,6 @@ from vt_dynamics.model.engine import StreamingEngine
 from vt_dynamics.model.parameters import VehicleTrackParameters
 from vt_dynamics.testing.chain import FORCE_TOPICS, run_chain
 
-pytestmark = pytest.mark.ros
 
 VT_DYNAMICS = str(Path(sys.executable).parent / 'vt-dynamics')
 PERIOD_NS = 1_000_000

@@ -12,7 +12,6 @@ import subprocess
 import sys
 
 import numpy as np
-import pytest
 from std_msgs.msg import Float64MultiArray
 
 from vt_dynamics import contract
@@ -21,7 +20,6 @@ from vt_dynamics.analysis.measure import latest_status_values
 from vt_dynamics.io.bags import read_accelerations
 from vt_dynamics.testing.chain import run_chain
 
-pytestmark = pytest.mark.ros
 
 VT_DYNAMICS = str(Path(sys.executable).parent / 'vt-dynamics')
 SPEED_MPS = 250.0 / 3.6

@@ -13,7 +13,7 @@ import pytest
 
 from vt_dynamics.testing.hil import HilRun, ore_profile, reference_run, rss_slope
 
-pytestmark = [pytest.mark.ros, pytest.mark.soak]
+pytestmark = pytest.mark.soak
 
 SOAK_S = float(os.environ.get('VT_SOAK_S', '1800'))
 #: RSS samples before this are the warm-up (imports, allocator pools, DDS histories) [s].

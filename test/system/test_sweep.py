@@ -23,7 +23,7 @@ from vt_dynamics.model.study import PAPER_DAMPING_GRID, paper_sweep_spec
 from vt_dynamics.model.sweep import (Block, load_sweep_spec, parse_values, SweepError,
                                      SweepSpec)
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PAPER_SWEEP = ROOT / 'config' / 'sweeps' / 'paper_figures.yaml'
 POINTS = 200
 GRID = ['--grid', 'primary_damping_ratio=0.05:0.4:8', '--grid', 'wheelset_mass_kg=1400,1800',

@@ -18,7 +18,7 @@ import tokenize
 
 import pytest
 
-PACKAGE = Path(__file__).resolve().parents[1] / 'vt_dynamics'
+PACKAGE = Path(__file__).resolve().parents[2] / 'vt_dynamics'
 CONTRACT = PACKAGE / 'contract.py'
 PRODUCT_LAYERS = ('cli', 'nodes', 'io', 'model', 'analysis', 'fleet')
 ROS_FREE_LAYERS = ('model', 'analysis', 'fleet')

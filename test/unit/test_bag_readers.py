@@ -21,7 +21,7 @@ from vt_dynamics.io.bags import BagWriter, write_forces, write_irregularity
 from vt_dynamics.io.cdr import encode_point_stamped
 from vt_dynamics.io.recording import RecordingWriter
 
-REPOSITORY = Path(__file__).resolve().parents[1]
+REPOSITORY = Path(__file__).resolve().parents[2]
 N_SAMPLES = 500
 
 

@@ -24,7 +24,7 @@ import xml.etree.ElementTree as ElementTree
 
 import pytest
 
-REPOSITORY = Path(__file__).resolve().parents[1]
+REPOSITORY = Path(__file__).resolve().parents[2]
 PACKAGE = REPOSITORY / 'vt_dynamics'
 #: Distribution (lower case, '-' for '_' and '.') -> its rosdep key in package.xml.
 ROSDEP_KEYS = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'pyyaml': 'python3-yaml',

@@ -24,7 +24,7 @@ import numpy as np
 from vt_dynamics.io.processing import compute_forces
 from vt_dynamics.model.parameters import VehicleTrackParameters
 
-sys.path.insert(0, str(Path(__file__).resolve().parent / 'fixtures'))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'fixtures'))
 from make_forces_fixture import fixed_input, FIXTURE, published_digest  # noqa: E402, I100
 
 STORED = np.load(FIXTURE)

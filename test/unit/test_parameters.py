@@ -7,7 +7,8 @@ import pytest
 from vt_dynamics.model.parameters import (DAMPING_RATIO_KEYS, field_metadata, field_names,
                                           ParameterError, VehicleTrackParameters)
 
-CONFIG_PATH = os.path.join(os.path.dirname(__file__), os.pardir, 'config', 'vehicle.yaml')
+CONFIG_PATH = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(
+    os.path.abspath(__file__)))), 'config', 'vehicle.yaml')
 
 #: Table 1 of the paper, as written there (symbol: value in SI units).
 TABLE_1 = {

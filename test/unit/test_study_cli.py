@@ -227,7 +227,7 @@ def test_sigma_command_json_and_table():
 
 def test_validation_document_is_what_the_study_writes_now(tmp_path):
     """docs/validation.md is generated, never edited: the full study rewrites it unchanged."""
-    repository = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    repository = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     stored = os.path.join(repository, 'docs', 'validation.md')
     written = tmp_path / 'validation.md'
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
