@@ -14,11 +14,22 @@ A test file outside these folders is an error. ``timing`` (set by hand) marks th
 measure real-time pace or CPU share: ``make test`` runs them alone, after the parallel run.
 """
 
+import os
 from pathlib import Path
 
+from hypothesis import settings
 import pytest
 
 pytest_plugins = ['vt_dynamics.testing.fixtures']
+
+# Property-based tests (hypothesis): 'ci', the default, is reproducible (derandomize: the same
+# examples on every run, no example database written) and bounded in examples; no per-example
+# deadline, which a busy machine would turn into false failures. 'dev' explores: random
+# examples, more of them (HYPOTHESIS_PROFILE=dev or --hypothesis-profile=dev).
+settings.register_profile('ci', derandomize=True, database=None, deadline=None,
+                          max_examples=40, print_blob=False)
+settings.register_profile('dev', max_examples=300, deadline=None)
+settings.load_profile(os.environ.get('HYPOTHESIS_PROFILE', 'ci'))
 
 TEST_DIR = Path(__file__).resolve().parent
 #: Folder under test/ -> the marker its tests get.
