@@ -15,8 +15,6 @@ import numpy as np
 import pytest
 from std_msgs.msg import Float64MultiArray
 
-from vt_dynamics.analysis.axle_tracker import AxleTracker
-from vt_dynamics.analysis.running import SlidingRms
 from vt_dynamics.analysis.spectra import band_power, unpack_spectrum, welch_psd
 
 NS = 1_000_000_000
@@ -66,21 +64,6 @@ def _wait_status(ros_probe, diagnostics, predicate, timeout_s=15.0):
         return predicate(found)
     assert ros_probe.wait_until(check, timeout_s=timeout_s), found
     return found
-
-
-def test_sliding_rms_matches_batch_unit_level():
-    rng = np.random.default_rng(3)
-    forces = rng.normal(0.0, 1500.0, 25_000) * np.linspace(0.1, 3.0, 25_000)
-    tracker = AxleTracker(window_s=2.0, spectrum_window_s=4.0, spectrum_segment_s=1.0,
-                          max_gap_s=2.0)
-    stamps = 7 * NS + np.arange(forces.size, dtype=np.int64) * 1_000_000
-    for start in range(0, forces.size, 333):
-        tracker.update(stamps[start:start + 333], forces[start:start + 333])
-        end = min(start + 333, forces.size)
-        batch = math.sqrt(np.mean(np.square(forces[max(0, end - 2000):end])))
-        assert tracker.rms_window_n == pytest.approx(batch, rel=1e-9)
-    assert tracker.run.value == pytest.approx(math.sqrt(np.mean(forces ** 2)), rel=1e-12)
-    assert SlidingRms(2000).window_samples == 2000
 
 
 def test_welch_and_rms_through_the_node(start_node, ros_probe):

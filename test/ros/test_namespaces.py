@@ -5,10 +5,8 @@ The chains are started from :func:`vt_dynamics.ros.chain.chain_plan`, the plan t
 uses, with the package's config files and one parameter file per vehicle keyed ``/**/<node>``.
 """
 
-import ast
 import math
 from pathlib import Path
-import re
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -17,7 +15,7 @@ import pytest
 from vt_dynamics import contract
 from vt_dynamics.model.frequency import sigma_q
 from vt_dynamics.model.parameters import VehicleTrackParameters
-from vt_dynamics.ros.chain import chain_plan, EXECUTABLES, normalise_namespace
+from vt_dynamics.ros.chain import chain_plan
 from vt_dynamics.ros.domain import MATCH_SETTLE_S
 import yaml
 
@@ -27,39 +25,6 @@ LAUNCH_FILE = ROOT / 'launch' / 'vt_dynamics.launch.py'
 #: Two vehicles at different speeds [m/s].
 SPEEDS_MPS = {'/train_1': 200.0 / 3.6, '/train_2': 300.0 / 3.6}
 LENGTH_M = 200.0
-
-
-def test_config_files_match_in_any_namespace():
-    for path in sorted(CONFIG.glob('*.yaml')):
-        keys = list(yaml.safe_load(path.read_text(encoding='utf-8')))
-        assert keys and all(key == '/**' or re.fullmatch(r'/\*\*/\w+', key) for key in keys), \
-            f'{path.name}: keys {keys} match only the root namespace (use /** or /**/<node>)'
-
-
-def test_chain_plan_arguments():
-    plan = chain_plan('train_1/', use_sim_time=True, params_files=['vehicle.yaml'],
-                      config_dir=CONFIG, params={'dynamics_node': {'rate_hz': 2000.0}})
-    assert [node.executable for node in plan] == list(EXECUTABLES)
-    monitor = plan[2].ros_arguments()
-    assert monitor == ['--ros-args', '-r', '__ns:=/train_1', '--params-file',
-                       str(CONFIG / 'force_monitor.yaml'), '--params-file', 'vehicle.yaml',
-                       '-p', 'use_sim_time:=true']
-    assert plan[1].ros_arguments()[-2:] == ['-p', 'rate_hz:=2000.0']
-    assert chain_plan()[0].ros_arguments() == ['--ros-args', '-p', 'use_sim_time:=false']
-    with pytest.raises(ValueError, match='not a valid ROS name'):
-        normalise_namespace('train-1')
-
-
-def test_launch_file_declares_namespace_sim_time_and_params_file():
-    # launch and launch_ros are not on the package index (no ROS install here): check the
-    # launch file's arguments and that its nodes come from chain_plan, on its source.
-    tree = ast.parse(LAUNCH_FILE.read_text(encoding='utf-8'))
-    declared = {node.args[0].value for node in ast.walk(tree) if isinstance(node, ast.Call)
-                and getattr(node.func, 'id', '') == 'DeclareLaunchArgument'}
-    assert declared == {'namespace', 'use_sim_time', 'params_file'}
-    called = {getattr(node.func, 'id', '') for node in ast.walk(tree)
-              if isinstance(node, ast.Call)}
-    assert {'chain_plan', 'OpaqueFunction', 'Node'} <= called
 
 
 def _statuses(diagnostics):

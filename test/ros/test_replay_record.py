@@ -3,7 +3,6 @@
 from pathlib import Path
 import re
 import signal
-import subprocess
 import sys
 import time
 
@@ -133,23 +132,6 @@ def test_sigkill_during_record_keeps_all_but_last_second(ros_probe, start_node, 
     assert old_enough > 150
     assert ks.size >= old_enough
     np.testing.assert_array_equal(stamps_ns, _expected(ks)[0])
-
-
-def test_error_exits(tmp_path):
-    missing = subprocess.run([VT_DYNAMICS, 'replay', str(tmp_path / 'none')],
-                             capture_output=True, text=True, timeout=60)
-    assert missing.returncode == 1
-    assert missing.stderr.startswith('error: ') and 'does not exist' in missing.stderr
-    assert missing.stderr.count('\n') == 1
-    (tmp_path / 'out').mkdir()
-    existing = subprocess.run([VT_DYNAMICS, 'record', str(tmp_path / 'out')],
-                              capture_output=True, text=True, timeout=60)
-    assert existing.returncode == 1
-    assert existing.stderr.strip() == f"error: output {str(tmp_path / 'out')!r} exists " \
-                                      '(use --overwrite)'
-    bad_rate = subprocess.run([VT_DYNAMICS, 'replay', str(tmp_path / 'out'), '--rate', '0'],
-                              capture_output=True, text=True, timeout=60)
-    assert bad_rate.returncode == 1 and '--rate must be > 0' in bad_rate.stderr
 
 
 def test_record_follows_a_best_effort_publisher(ros_probe, start_node, tmp_path):

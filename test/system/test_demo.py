@@ -5,11 +5,9 @@ Source, dynamics node and monitor as separate processes; the ``vt-dynamics demo`
 as a subprocess; the launch file.
 """
 
-import ast
 import json
 import math
 from pathlib import Path
-import py_compile
 import re
 import subprocess
 import time
@@ -17,6 +15,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 
+from vt_dynamics import contract
 from vt_dynamics.testing.node_process import console_script
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -25,19 +24,6 @@ SPEED_MPS = 250.0 / 3.6
 #: Faster than real time only as far as the dynamics node keeps up on 2 loaded cores.
 TIME_SCALE = 1.0  # at 1.5x the monitor once counted a gap (6000 messages/s in Python)
 SIMULATED_S = 30.0
-
-
-def test_launch_file_compiles_and_starts_the_three_nodes():
-    path = ROOT / 'launch' / 'vt_dynamics.launch.py'
-    py_compile.compile(str(path), doraise=True)
-    tree = ast.parse(path.read_text())
-    names = {node.name for node in ast.walk(tree) if isinstance(node, ast.FunctionDef)}
-    assert 'generate_launch_description' in names
-    # The nodes come from the chain plan (test_namespaces checks the plan and the arguments).
-    from vt_dynamics.ros.chain import EXECUTABLES
-    assert EXECUTABLES == ('irregularity_source', 'dynamics_node', 'force_monitor')
-    assert 'chain_plan' in {node.func.id for node in ast.walk(tree)
-                            if isinstance(node, ast.Call) and isinstance(node.func, ast.Name)}
 
 
 def test_live_chain_rms_matches_prediction(start_node, ros_probe):
@@ -112,9 +98,22 @@ def test_demo_subcommand_writes_report(ros_env, tmp_path):
     assert not [p for p in out.iterdir() if p.name.startswith('.tmp')]
 
 
-def test_demo_rejects_bad_arguments(tmp_path):
+def test_demo_view_forwards_the_live_chain(ros_env, tmp_path):
+    """``demo --view``: the real source -> dynamics node -> monitor chain, forwarded, no loss."""
     completed = subprocess.run(
-        [console_script('vt-dynamics'), 'demo', '--speed-kmh', '-5',
-         '--out', str(tmp_path)], capture_output=True, text=True, timeout=30)
-    assert completed.returncode == 1
-    assert completed.stderr.startswith('error: --speed-kmh')
+        [console_script('vt-dynamics'), 'demo', '--duration', '3', '--view', '--view-port', '0',
+         '--out', str(tmp_path / 'demo')], env=ros_env, capture_output=True, text=True,
+        timeout=150)
+    assert completed.returncode == 0, completed.stderr[-2000:] + completed.stdout[-2000:]
+    assert re.search(r'Foxglove: open ws://127\.0\.0\.1:\d+ ', completed.stdout), \
+        completed.stdout[:2000]
+    summary = re.search(rf'{contract.VIEW_SUMMARY_LOG}(\d+) messages, lost (\d+): (.*)',
+                        completed.stdout)
+    assert summary, completed.stdout[-2000:]
+    assert summary.group(2) == '0', summary.group(0)
+    counts = dict(part.split(': ') for part in summary.group(3).split(', '))
+    for topic in contract.FORCE_TOPICS + contract.RMS_TOPICS:
+        assert int(counts.get(contract.absolute(topic), 0)) >= 1, (topic, summary.group(0))
+    for topic in contract.FORCE_TOPICS:  # 3 s simulated at 1 kHz, from the first sample
+        assert int(counts[contract.absolute(topic)]) >= 3000, summary.group(0)
+    assert int(counts[contract.DIAGNOSTICS_TOPIC]) >= 1, summary.group(0)

@@ -50,6 +50,9 @@ def _node_command(args):
 class UnitGuard:
     """The violations of one test: ``violations`` (this process), ``child_log`` (children)."""
 
+    #: What a violation raises.
+    Violation = UnitTierViolation
+
     def __init__(self, child_log):
         self.violations = []
         self.child_log = child_log

@@ -8,14 +8,12 @@ import pytest
 
 from vt_dynamics.ros.processes import NodeProcess
 
-from conftest import UnitTierViolation
-
 
 def test_rclpy_init_raises_in_this_process(unit_guard):
     rclpy = pytest.importorskip('rclpy')
-    with pytest.raises(UnitTierViolation, match='rclpy context'):
+    with pytest.raises(unit_guard.Violation, match='rclpy context'):
         rclpy.init()
-    with pytest.raises(UnitTierViolation, match='rclpy context'):
+    with pytest.raises(unit_guard.Violation, match='rclpy context'):
         rclpy.context.Context().init()
     assert len(unit_guard.take()) == 2
 
@@ -33,19 +31,19 @@ def test_a_child_python_creating_an_rclpy_context_fails(unit_guard):
 @pytest.mark.parametrize('command', [['dynamics_node'], ['/usr/bin/ros2', 'topic', 'list'],
                                      [sys.executable, '-m', 'vt_dynamics.nodes.force_monitor']])
 def test_starting_a_node_raises(unit_guard, command):
-    with pytest.raises(UnitTierViolation, match='node process'):
+    with pytest.raises(unit_guard.Violation, match='node process'):
         subprocess.Popen(command)
     assert len(unit_guard.take()) == 1
 
 
 def test_node_process_of_the_kit_raises(unit_guard, tmp_path):
-    with pytest.raises(UnitTierViolation, match='node process'):
+    with pytest.raises(unit_guard.Violation, match='node process'):
         NodeProcess('irregularity_source', log_path=tmp_path / 'log').start()
     assert len(unit_guard.take()) == 1
 
 
 def test_sleep_raises(unit_guard):
-    with pytest.raises(UnitTierViolation, match='sleep'):
+    with pytest.raises(unit_guard.Violation, match='sleep'):
         time.sleep(0.01)
     assert len(unit_guard.take()) == 1
 
