@@ -9,7 +9,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
 export MPLBACKEND ?= Agg
 
-.PHONY: venv demo test test-busy test-all lint study validation bench clean
+.PHONY: venv demo test test-fast test-busy test-all lint study validation bench clean
 
 venv: $(STAMP)
 
@@ -22,8 +22,27 @@ $(STAMP): setup.py package.xml
 demo: $(STAMP)
 	$(BIN)/vt-dynamics demo $(ARGS)
 
+# The tests live in tiers (test/conftest.py marks them by folder): unit/ (no ROS), ros/ (live
+# nodes over DDS), system/ (demo, chains, colcon, Dask, netns), lint/. `make test` runs them all
+# on 2 pytest-xdist workers (each worker has its own ROS domain ids; a test file stays on one
+# worker, so its module fixtures are built once), then the `timing` tests (real-time pace, CPU
+# share) alone; the 15 slowest of both runs are printed at the end.
+PYTEST := $(BIN)/python -m pytest
+PARALLEL := -n 2 --dist loadfile
+DURATIONS := $(abspath $(VENV))/test-durations.json
+
 test: $(STAMP)
-	$(BIN)/python -m pytest -q --durations=15 test $(ARGS)
+	@rm -f $(DURATIONS); status=0; \
+	VT_DYNAMICS_DURATIONS_FILE=$(DURATIONS) $(PYTEST) -q $(PARALLEL) \
+	    -m '$(SELECT) and not timing' test $(ARGS) || { s=$$?; [ $$s = 5 ] || status=$$s; }; \
+	VT_DYNAMICS_DURATIONS_FILE=$(DURATIONS) VT_DYNAMICS_SLOWEST=15 $(PYTEST) -q \
+	    -m '$(SELECT) and timing' test $(ARGS) || { s=$$?; [ $$s = 5 ] || status=$$s; }; \
+	exit $$status
+SELECT ?= not soak
+
+# The unit tier without its `slow` checks (long simulated runs): about a minute.
+test-fast: $(STAMP)
+	$(PYTEST) -q $(PARALLEL) --durations=15 -m 'unit and not slow' test/unit $(ARGS)
 
 # The suite with one core kept busy by a busy loop, as on a shared CI machine.
 test-busy: $(STAMP)
@@ -32,10 +51,10 @@ test-busy: $(STAMP)
 
 # Everything, including the long soak and the colcon build.
 test-all: $(STAMP)
-	$(BIN)/python -m pytest -q test -m 'soak or not soak' $(ARGS)
+	$(MAKE) test SELECT='(soak or not soak)'
 
 lint: $(STAMP)
-	$(BIN)/python -m pytest -q test/test_flake8.py test/test_pep257.py
+	$(PYTEST) -q test/lint
 
 study: $(STAMP)
 	$(BIN)/vt-dynamics study --out out/study $(ARGS)

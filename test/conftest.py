@@ -12,8 +12,13 @@ A test's tier is the folder it lives in, and its marker is set here, never by ha
 
 A test file outside these folders is an error. ``timing`` (set by hand) marks the tests that
 measure real-time pace or CPU share: ``make test`` runs them alone, after the parallel run.
+
+``make test`` runs pytest twice; with ``VT_DYNAMICS_DURATIONS_FILE`` set, each run adds its
+test durations to that JSON file, and with ``VT_DYNAMICS_SLOWEST=N`` the run prints the N
+slowest of all runs so far.
 """
 
+import json
 import os
 from pathlib import Path
 
@@ -59,3 +64,32 @@ def pytest_collection_modifyitems(config, items):
         raise pytest.UsageError(
             'tests outside the tier folders test/{unit,ros,system,lint}/: '
             + ', '.join(sorted(misplaced)))
+
+
+_durations = {}
+
+
+def pytest_runtest_logreport(report):
+    """Sum each test's setup, call and teardown time (on the xdist controller: all workers)."""
+    if os.environ.get('VT_DYNAMICS_DURATIONS_FILE') and 'PYTEST_XDIST_WORKER' not in os.environ:
+        _durations[report.nodeid] = _durations.get(report.nodeid, 0.0) + report.duration
+
+
+def pytest_terminal_summary(terminalreporter):
+    """Add this run's durations to the file; print the slowest of all runs when asked."""
+    path = os.environ.get('VT_DYNAMICS_DURATIONS_FILE')
+    if not path or 'PYTEST_XDIST_WORKER' in os.environ:
+        return
+    durations = {}
+    if os.path.exists(path):
+        with open(path, encoding='utf-8') as stream:
+            durations = json.load(stream)
+    durations.update(_durations)
+    with open(path, 'w', encoding='utf-8') as stream:
+        json.dump(durations, stream)
+    count = int(os.environ.get('VT_DYNAMICS_SLOWEST') or 0)
+    if count:
+        terminalreporter.write_sep('=', f'{count} slowest tests of the whole suite '
+                                   '(setup + call + teardown)')
+        for nodeid, seconds in sorted(durations.items(), key=lambda item: -item[1])[:count]:
+            terminalreporter.write_line(f'{seconds:8.2f}s {nodeid}')

@@ -32,8 +32,6 @@ from vt_dynamics.testing.ros_env import isolated_ros_env
 
 
 CONFIG_DIR = Path(__file__).resolve().parents[2] / 'config'
-#: Domain of the processes that must exit during start-up (they publish nothing).
-ERROR_TEST_DOMAIN_ID = 69
 ORIGIN_NS = 1_000_000_000_000
 PERIOD_NS = 1_000_000
 SPEED_MPS = 250.0 / 3.6
@@ -486,9 +484,9 @@ def test_parameter_files_and_overrides_then_sigint(start_node, probe, tmp_path):
     ({'input_reliability': 'sometimes'}, 'input_reliability'),
 ])
 def test_bad_parameters_exit_1_with_one_line(tmp_path, params, fragment):
-    # No DDS traffic: the node exits while starting, so no test domain is allocated.
+    # The node exits while starting; its domain is still one of this worker's own.
     node = NodeProcess('dynamics_node', params=params, log_path=tmp_path / 'log',
-                       env=isolated_ros_env(domain_id=ERROR_TEST_DOMAIN_ID)).start()
+                       env=isolated_ros_env()).start()
     assert node.wait(timeout_s=30.0) == 1
     lines = node.log_text().strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith('error: ') and fragment in lines[0], lines

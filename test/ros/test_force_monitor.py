@@ -146,6 +146,7 @@ def test_gaps_restart_limits_and_stale(start_node, ros_probe):
     assert stale['stream'][0] == 1 and stale['stream'][2]['stale'] == 'true'
 
 
+@pytest.mark.timing  # a pace bound: 10 s of 4 x 1 kHz within 20 s
 def test_no_loss_at_4_by_1_khz(start_node, ros_probe):
     _, publishers, diagnostics = _start(start_node, ros_probe, {'speed_mps': 69.44})
     n = 10_000

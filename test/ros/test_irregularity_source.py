@@ -20,8 +20,6 @@ from vt_dynamics.testing.ros_env import isolated_ros_env
 
 
 CONFIG_DIR = Path(__file__).resolve().parents[2] / 'config'
-#: Domain of the processes that must exit during start-up (they publish nothing).
-ERROR_TEST_DOMAIN_ID = 69
 
 
 def collect_profile(ros_probe, start_node, params, expected_count, timeout_s=30.0):
@@ -75,6 +73,7 @@ def test_csv_profile_with_defect(ros_probe, start_node, tmp_path):
         stamps, np.round((chainage - 100.0) / 40.0 * 1e9).astype(np.int64))
 
 
+@pytest.mark.timing  # measures the publishing pace
 def test_time_scale_paces_publishing(ros_probe, start_node):
     # 2 s of travel (100 m at 50 m/s) at time_scale 4 must take 0.5 s of wall time. Measured
     # on the source's own log stamps (start and end of publishing): DDS delivery to the
@@ -112,9 +111,9 @@ def test_params_file_and_override_then_sigint(ros_probe, start_node):
     ({'speed_mps': 70}, 'speed_mps'),
 ])
 def test_bad_parameters_exit_1_with_one_line(tmp_path, params, fragment):
-    # No DDS traffic: the node exits while starting, so no test domain is allocated.
+    # The node exits while starting; its domain is still one of this worker's own.
     source = NodeProcess('irregularity_source', params=params, log_path=tmp_path / 'log',
-                         env=isolated_ros_env(domain_id=ERROR_TEST_DOMAIN_ID)).start()
+                         env=isolated_ros_env()).start()
     assert source.wait(timeout_s=30.0) == 1
     lines = source.log_text().strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith('error: ') and fragment in lines[0], lines

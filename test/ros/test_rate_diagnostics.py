@@ -20,6 +20,7 @@ def _history(diagnostics, name):
             if status.name == name]
 
 
+@pytest.mark.timing  # measured rates and stamp delays
 def test_rate_and_stamp_delay_statuses(start_node, ros_probe):
     diagnostics = ros_probe.collect(contract.DIAGNOSTICS_TOPIC, DiagnosticArray, 500)
     start_node('force_monitor', params=RATE).wait_for_log('ready', timeout_s=20)

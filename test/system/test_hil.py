@@ -14,6 +14,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticStatus
 import numpy as np
+import pytest
 
 from vt_dynamics.model.engine import REJECTION_KINDS
 from vt_dynamics.testing.hil import (concatenate_profiles, HilRun, limits_from_node_params,
@@ -47,6 +48,7 @@ def assert_forces_equal(received, reference):
                                atol=1e-9 * np.abs(reference).max())
 
 
+@pytest.mark.timing  # measures real-time factor and latency
 def test_real_time_60_s_zero_loss_rtf_and_latency(tmp_path):
     profile = ore_profile(duration_s=60.0, seed=1)
     reference = reference_run(profile)

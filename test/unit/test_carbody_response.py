@@ -91,6 +91,7 @@ def test_rms_integral_converged_and_psd_consistent():
     assert np.all(outside == 0.0)
 
 
+@pytest.mark.slow  # a 20 km run: make test runs it, make test-fast skips it
 def test_twenty_km_time_domain_reproduces_frequency_domain_rms(twenty_km_run):
     """Measured: +0.2 % (front pivot), +0.4 % (centre), +0.4 % (rear pivot), seed 1."""
     rms = np.sqrt(np.mean(twenty_km_run ** 2, axis=0))
@@ -98,6 +99,7 @@ def test_twenty_km_time_domain_reproduces_frequency_domain_rms(twenty_km_run):
     assert np.all(np.abs(rms / expected - 1.0) < 0.02), (rms, expected)
 
 
+@pytest.mark.slow  # a 20 km run: make test runs it, make test-fast skips it
 def test_time_domain_comfort_matches_the_prediction(twenty_km_run):
     """a_wz (filtered in time), Wz (Welch) and N_MV,z (5 s windows) against the PSD values."""
     frequency, psd = predicted_acceleration_spectrum(PARAMS, SPEED_MPS)

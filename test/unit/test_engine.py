@@ -212,6 +212,7 @@ def test_window_stays_bounded():
     assert longest < vehicle / 0.25 + 20
 
 
+@pytest.mark.slow  # 20 km runs at three speeds: make test runs it, make test-fast skips it
 @pytest.mark.parametrize('speed_kmh', [150.0, 250.0, 300.0])
 def test_twenty_km_time_domain_reproduces_frequency_domain_sigma(speed_kmh):
     """The strongest end-to-end check: a 20 km ORE run against sigma_Q of (43)."""

@@ -137,6 +137,7 @@ def test_figures_are_valid_png(quick_study, name):
     assert width >= 600 and height >= 400
 
 
+@pytest.mark.slow  # a second study --quick, in a child: make test runs it, make test-fast skips it
 def test_console_script_subprocess_matches_in_process(quick_study, tmp_path):
     script = os.path.join(os.path.dirname(sys.executable), 'vt-dynamics')
     if not os.path.exists(script):
@@ -225,6 +226,7 @@ def test_sigma_command_json_and_table():
     assert f'{high[3]:11.1f}' in stdout
 
 
+@pytest.mark.slow  # the full study: make test runs it, make test-fast skips it
 def test_validation_document_is_what_the_study_writes_now(tmp_path):
     """docs/validation.md is generated, never edited: the full study rewrites it unchanged."""
     repository = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))

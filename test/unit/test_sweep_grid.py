@@ -42,6 +42,7 @@ def test_parquet_table_round_trips(tmp_path):
     assert read_table(path) == rows
 
 
+@pytest.mark.slow  # the full paper sweep and study: make test runs it, make test-fast skips it
 def test_paper_sweep_file_is_the_study(tmp_path):
     assert load_sweep_spec(PAPER_SWEEP) == paper_sweep_spec()
     assert parse_values('zeta', '0.03:0.40:38') == tuple(PAPER_DAMPING_GRID)

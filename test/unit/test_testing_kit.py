@@ -7,7 +7,8 @@ import pytest
 
 from vt_dynamics.testing import measure
 from vt_dynamics.testing.node_process import ros_args
-from vt_dynamics.testing.ros_env import (allocate_domain_id, domain_range, isolated_ros_env)
+from vt_dynamics.testing.ros_env import (allocate_domain_id, domain_range, isolated_ros_env,
+                                         worker_domain_range)
 
 
 def test_domain_ids_unique_and_in_range(monkeypatch):
@@ -32,6 +33,18 @@ def test_domain_range_parsing_and_exhaustion():
     # are used, the least recently handed out comes back first.
     assert [allocate_domain_id('100-101') for _ in range(2)] == [100, 101]
     assert [allocate_domain_id('100-101') for _ in range(3)] == [100, 101, 100]
+
+
+def test_parallel_workers_get_disjoint_domain_shares():
+    for text, workers in (('1-100', 2), ('1-100', 3), ('10-12', 3), ('7', 1)):
+        shares = [worker_domain_range(k, workers, text) for k in range(workers)]
+        assert [i for share in shares for i in share] == list(domain_range(text))
+        assert max(map(len, shares)) - min(map(len, shares)) <= 1
+    assert worker_domain_range(1, 2, '1-100') == range(51, 101)
+    with pytest.raises(ValueError, match='parallel test workers'):
+        worker_domain_range(0, 4, '10-12')
+    with pytest.raises(ValueError, match='must be 0 .. 1'):
+        worker_domain_range(2, 2, '1-100')
 
 
 def test_ros_args_formatting():

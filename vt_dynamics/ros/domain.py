@@ -53,6 +53,30 @@ def domain_range(text=None):
     return range(first_id, last_id + 1)
 
 
+def worker_domain_range(worker, workers, text=None):
+    """
+    Return the share of :func:`domain_range` of parallel test worker ``worker`` of ``workers``.
+
+    The shares are disjoint and together cover the range (the first ones one id longer when
+    it does not divide evenly), so tests on different pytest-xdist workers never share an id.
+
+    Raises
+    ------
+    ValueError
+        ``worker`` not in ``0 .. workers - 1``, or fewer ids than workers.
+
+    """
+    ids = domain_range(text)
+    if not 0 <= worker < workers:
+        raise ValueError(f'worker {worker!r} of {workers!r}: must be 0 .. {workers - 1}')
+    if len(ids) < workers:
+        raise ValueError(f'{DOMAIN_RANGE_VARIABLE}: {len(ids)} domain id(s) for {workers} '
+                         'parallel test workers')
+    size, extra = divmod(len(ids), workers)
+    first = ids.start + worker * size + min(worker, extra)
+    return range(first, first + size + (worker < extra))
+
+
 def allocate_domain_id(text=None):
     """
     Return a domain id from :func:`domain_range`, the least recently handed out one last.

@@ -12,13 +12,28 @@ Load them with ``pytest_plugins = ['vt_dynamics.testing.fixtures']`` in a ``conf
   starts a :class:`~vt_dynamics.testing.node_process.NodeProcess` on that domain, logging to
   ``tmp_path/<executable>-<n>.log``; every node is stopped after the test and anything still
   running is killed at session end.
+
+Under pytest-xdist each worker takes its own share of the domain range
+(:func:`~vt_dynamics.ros.domain.worker_domain_range`), so parallel tests never share a domain.
 """
+
+import os
 
 import pytest
 
-from vt_dynamics.ros.domain import isolated_ros_env, use_localhost_discovery
+from vt_dynamics.ros.domain import (DOMAIN_RANGE_VARIABLE, isolated_ros_env,
+                                    use_localhost_discovery, worker_domain_range)
 from vt_dynamics.ros.processes import kill_all, NodeProcess
 from vt_dynamics.testing.probe import RosProbe
+
+
+def pytest_configure(config):
+    """On a pytest-xdist worker (``gw<N>``), narrow the domain range to that worker's share."""
+    worker = os.environ.get('PYTEST_XDIST_WORKER', '')
+    workers = os.environ.get('PYTEST_XDIST_WORKER_COUNT')
+    if worker.startswith('gw') and workers:
+        share = worker_domain_range(int(worker[2:]), int(workers))
+        os.environ[DOMAIN_RANGE_VARIABLE] = f'{share.start}-{share.stop - 1}'
 
 
 @pytest.fixture(scope='session', autouse=True)
