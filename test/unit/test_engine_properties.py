@@ -28,7 +28,7 @@ SPACING_M = 0.5
 
 @pytest.fixture(scope='module')
 def pristine():
-    """A fresh engine to copy (building one costs about a second, a deep copy microseconds)."""
+    """Build one engine to copy (building costs about a second, a deep copy microseconds)."""
     return StreamingEngine(VehicleTrackParameters())
 
 
