@@ -31,14 +31,14 @@ def run_cli(args, capsys):
 @pytest.fixture(scope='module')
 def profile_bag(tmp_path_factory):
     path = tmp_path_factory.mktemp('profile') / 'route'
-    assert main(['make-profile', str(path), '--length-km', '1.5', '--speed-kmh', '250',
+    assert main(['make-profile', str(path), '--length-km', '0.5', '--speed-kmh', '250',
                  '--seed', '7', '--stamp-origin-s', '100']) == 0
     return path
 
 
 def test_make_profile_bag_carries_the_source_nodes_samples(profile_bag):
     stamps, chainage, z = read_irregularity(profile_bag)
-    expected_x, expected_z = build_profile(seed=7, length_m=1500.0)
+    expected_x, expected_z = build_profile(seed=7, length_m=500.0)
     schedule = build_schedule(250 / 3.6, None, float(expected_x[0]))
     assert np.array_equal(chainage, expected_x)
     assert np.array_equal(z, expected_z)

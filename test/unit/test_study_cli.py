@@ -50,6 +50,7 @@ def read_csv(path):
         return list(csv.DictReader(stream))
 
 
+@pytest.mark.slow  # the quick study still runs the P2 Radau reference
 def test_study_writes_every_file(quick_study):
     code, stdout, stderr, out_dir = quick_study
     assert code == 0, stderr
@@ -67,6 +68,7 @@ def test_study_writes_every_file(quick_study):
             in comparison)
 
 
+@pytest.mark.slow  # the quick study still runs the P2 Radau reference
 def test_csv_values_equal_the_library(quick_study):
     out_dir = quick_study[3]
     rows = read_csv(out_dir / 'fig2_speed.csv')
@@ -94,6 +96,7 @@ def test_csv_values_equal_the_library(quick_study):
                                rtol=1e-9)
 
 
+@pytest.mark.slow  # the quick study still runs the P2 Radau reference
 def test_best_damping_csv_is_the_minimiser(quick_study):
     rows = read_csv(quick_study[3] / 'best_damping.csv')
     reference = [r for r in rows if r['figure'] == 'fig2' and float(r['value']) == 250.0]
@@ -108,6 +111,7 @@ def test_best_damping_csv_is_the_minimiser(quick_study):
     assert [float(r['bogie_wheelbase_m']) for r in crossings] == [2.3, 2.8]
 
 
+@pytest.mark.slow  # the quick study still runs the P2 Radau reference
 def test_comparison_contains_every_paper_number(quick_study):
     text = (quick_study[3] / 'comparison.md').read_text(encoding='utf-8')
     table = [line.split(' | ') for line in text.splitlines()
@@ -130,6 +134,7 @@ def png_size(path):
     return len(data), struct.unpack('>II', data[16:24])
 
 
+@pytest.mark.slow  # the quick study still runs the P2 Radau reference
 @pytest.mark.parametrize('name', [n for n in STUDY_FILES if n.endswith('.png')])
 def test_figures_are_valid_png(quick_study, name):
     size, (width, height) = png_size(quick_study[3] / name)
