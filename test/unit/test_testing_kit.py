@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from vt_dynamics.ros import domain
 from vt_dynamics.testing import measure
 from vt_dynamics.testing.node_process import ros_args
 from vt_dynamics.testing.ros_env import (allocate_domain_id, domain_range, isolated_ros_env,
@@ -23,7 +24,9 @@ def test_domain_ids_unique_and_in_range(monkeypatch):
     assert env['AMENT_PREFIX_PATH']
 
 
-def test_domain_range_parsing_and_exhaustion():
+def test_domain_range_parsing_and_exhaustion(monkeypatch):
+    # A fresh allocation record: ids other tests of this process took must not count here.
+    monkeypatch.setattr(domain, '_used_domain_ids', {})
     assert domain_range('10-12') == range(10, 13)
     assert domain_range('7') == range(7, 8)
     for bad in ('a-b', '5-2', '90-120'):
