@@ -148,6 +148,7 @@ def test_comfort_scales():
     assert sperling_comfort(4.2).startswith('extremely unpleasant')
 
 
+@pytest.mark.slow  # a console-script child and two comfort tables (~9 s)
 def test_comfort_command_prints_the_predicted_table():
     import subprocess
     import sys

@@ -194,7 +194,7 @@ def test_output_stamps_are_on_the_grid_and_start_after_coverage():
 
 
 def test_determinism_bit_identical():
-    stamps, chainage, z = uniform_run()
+    stamps, chainage, z = uniform_run(length_m=500.0)  # 2000 pushes a run (was 2 km)
     first = push_one_by_one(StreamingEngine(PARAMS), stamps, chainage, z)
     second = push_one_by_one(StreamingEngine(PARAMS), stamps, chainage, z)
     assert np.array_equal(first[0], second[0])

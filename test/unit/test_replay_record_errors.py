@@ -4,9 +4,12 @@ from pathlib import Path
 import subprocess
 import sys
 
+import pytest
+
 VT_DYNAMICS = str(Path(sys.executable).parent / 'vt-dynamics')
 
 
+@pytest.mark.slow  # three console-script children (~9 s)
 def test_error_exits(tmp_path):
     missing = subprocess.run([VT_DYNAMICS, 'replay', str(tmp_path / 'none')],
                              capture_output=True, text=True, timeout=60)
