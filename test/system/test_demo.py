@@ -14,7 +14,6 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
-import pytest
 
 from vt_dynamics import contract
 from vt_dynamics.testing.node_process import console_script
@@ -27,7 +26,6 @@ TIME_SCALE = 1.0  # at 1.5x the monitor once counted a gap (6000 messages/s in P
 SIMULATED_S = 30.0
 
 
-@pytest.mark.timing  # real time, the monitor unthrottled
 def test_live_chain_rms_matches_prediction(start_node, ros_probe):
     start_node('force_monitor', params={'window_s': SIMULATED_S})
     dynamics = start_node('dynamics_node')
@@ -75,7 +73,6 @@ def test_live_chain_rms_matches_prediction(start_node, ros_probe):
     print(f'simulated {SIMULATED_S} s in {wall_s:.1f} s of wall time')
 
 
-@pytest.mark.timing  # the demo at real time
 def test_demo_subcommand_writes_report(ros_env, tmp_path):
     out = tmp_path / 'demo'
     completed = subprocess.run(
@@ -101,7 +98,6 @@ def test_demo_subcommand_writes_report(ros_env, tmp_path):
     assert not [p for p in out.iterdir() if p.name.startswith('.tmp')]
 
 
-@pytest.mark.timing  # the demo at real time, no loss
 def test_demo_view_forwards_the_live_chain(ros_env, tmp_path):
     """``demo --view``: the real source -> dynamics node -> monitor chain, forwarded, no loss."""
     completed = subprocess.run(
