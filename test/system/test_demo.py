@@ -14,6 +14,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
+import pytest
 
 from vt_dynamics import contract
 from vt_dynamics.testing.node_process import console_script
@@ -98,6 +99,7 @@ def test_demo_subcommand_writes_report(ros_env, tmp_path):
     assert not [p for p in out.iterdir() if p.name.startswith('.tmp')]
 
 
+@pytest.mark.timing  # real time, no loss: lost 203 beside a parallel test with a core busy
 def test_demo_view_forwards_the_live_chain(ros_env, tmp_path):
     """``demo --view``: the real source -> dynamics node -> monitor chain, forwarded, no loss."""
     completed = subprocess.run(

@@ -12,6 +12,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 from std_msgs.msg import Float64MultiArray
 
 from vt_dynamics import contract
@@ -54,6 +55,7 @@ def test_acceleration_topics_arrive_complete_and_equal_process(ros_probe, ros_en
     assert 0.05 < np.max(np.abs(recorded)) < 5.0  # m/s^2
 
 
+@pytest.mark.timing  # the kit's end-of-run check races under CPU contention (see issue 21 report)
 def test_monitor_comfort_equals_offline_and_agrees_with_prediction(
         ros_probe, ros_env, tmp_path):
     """
