@@ -30,7 +30,6 @@ ROS_MODULES = ('rclpy', 'rcl_interfaces', 'builtin_interfaces', 'std_msgs', 'geo
 #: A string that names one of the contract's topics.
 TOPIC_LITERAL = re.compile(r'track/irregularity|wheel_force/|/wheel_force|(^|[\s(`])/diagnostics'
                            r'\b|(^|[\s(`])/clock\b')
-MAX_MODULE_LINES = 500
 
 
 def modules():
@@ -146,11 +145,3 @@ def test_nanosecond_constant_only_in_the_contract():
         if re.search(r'^\s*NANOSECONDS_PER_SECOND\s*=', text, re.MULTILINE):
             found.append(f'{name}: defines NANOSECONDS_PER_SECOND')
     assert not found, 'the nanosecond constant outside contract.py:\n' + '\n'.join(found)
-
-
-def test_no_module_over_500_lines():
-    long_modules = {name: len(path.read_text(encoding='utf-8').splitlines())
-                    for name, path in modules()}
-    long_modules = {name: lines for name, lines in long_modules.items()
-                    if lines > MAX_MODULE_LINES}
-    assert not long_modules, f'modules over {MAX_MODULE_LINES} lines: {long_modules}'

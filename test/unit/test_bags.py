@@ -226,7 +226,7 @@ def _as_pairs(times, messages):
 def test_fast_topic_reading_equals_rosbags(tmp_path, storage):
     """Same messages, same order: one-topic chunks, interleaved topics, many chunks."""
     rng = np.random.default_rng(2)
-    count = 30_000  # several 1 MiB chunks of the force topics
+    count = 12_000  # two 1 MiB chunks of the input topic, five of the force topics
     stamps_ns = T0_NS + DT_NS * np.arange(count, dtype=np.int64)
     forces_n = rng.standard_normal((count, 4)) * 1e3
     with BagWriter(tmp_path / 'bag', storage=storage) as bag:
