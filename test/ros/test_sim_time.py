@@ -11,6 +11,7 @@ from the wall clock anywhere in the chain shows.
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, WrenchStamped
 import numpy as np
+import pytest
 
 from vt_dynamics import contract
 
@@ -19,6 +20,8 @@ BAG_ORIGIN_S = 5000.0
 SIM = {'use_sim_time': True}
 
 
+@pytest.mark.timing  # paced on the replay's clock at 4x real time: beside a parallel test
+# with a core busy the dynamics node's diagnostics missed the bag's time span
 def test_chain_runs_on_bag_time(start_node, ros_probe, tmp_path):
     bag = tmp_path / 'clock_bag'
     # 0.4 km at 100 km/h: 14.4 s of bag time, on a topic nothing listens to (only /clock
