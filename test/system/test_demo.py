@@ -27,6 +27,7 @@ TIME_SCALE = 1.0  # at 1.5x the monitor once counted a gap (6000 messages/s in P
 SIMULATED_S = 30.0
 
 
+@pytest.mark.timing  # real time, the monitor unthrottled
 def test_live_chain_rms_matches_prediction(start_node, ros_probe):
     start_node('force_monitor', params={'window_s': SIMULATED_S})
     dynamics = start_node('dynamics_node')
@@ -74,6 +75,7 @@ def test_live_chain_rms_matches_prediction(start_node, ros_probe):
     print(f'simulated {SIMULATED_S} s in {wall_s:.1f} s of wall time')
 
 
+@pytest.mark.timing  # the demo at real time (real-time factor 0.38 beside a parallel test at load 9)
 def test_demo_subcommand_writes_report(ros_env, tmp_path):
     out = tmp_path / 'demo'
     completed = subprocess.run(
