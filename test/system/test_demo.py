@@ -75,7 +75,7 @@ def test_live_chain_rms_matches_prediction(start_node, ros_probe):
     print(f'simulated {SIMULATED_S} s in {wall_s:.1f} s of wall time')
 
 
-@pytest.mark.timing  # the demo at real time (real-time factor 0.38 beside a parallel test at load 9)
+@pytest.mark.timing  # the demo at real time (0.38 x real time beside a parallel test, load 9)
 def test_demo_subcommand_writes_report(ros_env, tmp_path):
     out = tmp_path / 'demo'
     completed = subprocess.run(
