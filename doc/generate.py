@@ -13,7 +13,7 @@ Write the generated parts of the documentation from the code, so that they canno
   (the headline rows of ``doc/validation.md``, which ``make validation`` writes).
 
 ``python doc/generate.py`` writes them; ``python doc/generate.py --check`` writes nothing and
-exits 1 naming every stale file (``test/test_docs.py`` runs it).
+exits 1 naming every stale file (``test/system/test_docs.py`` runs it).
 """
 
 import argparse

@@ -256,7 +256,7 @@ downwards inside the model, the dynamic force `dQ_j = k_H (z_wj - z_rj - eta_j)`
 - The 16-DOF system is assembled element by element from the physical equations (2)-(8) with
   the modal expansion (9)-(12), (30). The decoupled symmetric / anti-symmetric 8-DOF sets
   (13)-(34) are written out independently; the printed equations have typos, corrected here
-  and proved by test (`test/test_model.py`): the two forms give the same eigenvalues and force
+  and proved by test (`test/unit/test_model.py`): the two forms give the same eigenvalues and force
   FRFs, while the literal printed equations do not (eigenvalues off by 9-15 %). Corrections:
   the secondary vertical term of (16) and (24) carries 2k_zc, the rotational term of (25)
   2k_thc, (23) carries a_c on the pitch coordinate, and the lambda labels of (32) are swapped

@@ -190,6 +190,8 @@ class DynamicsNode(Node):
         self._acceleration_batch_publisher = self.create_publisher(
             JointTrajectory, contract.ACCELERATION_BATCH_TOPIC, output_qos)
         self.acceleration_batch_messages = 0
+        #: Input messages taken and fully processed (their outputs published).
+        self.processed_inputs = 0
         #: Acceleration steps not yet published on the batch topic: (stamps, rows).
         self._pending_accelerations = ([], [])
         self._pending_since_s = None
@@ -248,6 +250,7 @@ class DynamicsNode(Node):
         if samples:
             self.rates.tick(len(taken), samples[0][0], samples[-1][0])
         self._run_guarded(self._process_many, samples)
+        self.processed_inputs = self._input.loss[0].received
         self._flush_old_accelerations()
         return len(taken)
 
@@ -508,7 +511,9 @@ class DynamicsNode(Node):
         }
         values.update(counts)
         values[contract.INPUT_LOSS_EVENTS] = engine.input_loss_events
-        values[contract.INPUT_RECEIVED] = self._input.loss[0].received
+        # Samples whose outputs are all published: a status sent from inside a held-back
+        # publish (the executor runs then) must not count the samples still being processed.
+        values[contract.INPUT_RECEIVED] = self.processed_inputs
         values[contract.INPUT_MISSED_AT_START] = self._input.loss[0].missed_at_start
         values[contract.MALFORMED_INPUTS] = self.malformed_inputs
         values[contract.OUTPUT_RETRIES] = self.output_retries

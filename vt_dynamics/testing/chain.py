@@ -203,6 +203,9 @@ def run_chain(probe, ros_env, bag, out_bag, rate, flow_control, log_dir, node_pa
         first = re.search(r'first publish at monotonic ([0-9.]+) s', replay.log_text())
         first_publish_s = float(first.group(1)) if first else started
 
+        # A status seen during the replay may have been overtaken since: check it again.
+        if settled_at is not None and not settled():
+            settled_at = None
         # Lossless runs must settle exactly; lossy ones stop growing: give them a bound.
         if settled_at is None and probe.wait_until(
                 settled, timeout_s=120.0 if flow_control else 10.0):
