@@ -174,6 +174,10 @@ class StreamReader:
         self.topics = []
         self.loss = []
         self._wait_set = None
+        #: Subscriptions whose last take stopped at its limit: samples may be left, and DDS
+        #: clears DATA_AVAILABLE on any take, so the wait set would not wake for them again
+        #: until new data came (a reader stalled with samples left once its writer stopped).
+        self._maybe_more = set()
 
     def add(self, msg_type, topic, qos, adaptive=False):
         """
@@ -246,10 +250,17 @@ class StreamReader:
         return self._handles[index].get_publisher_count()
 
     def wait(self, timeout_s):
-        """Block until a sample is ready or ``timeout_s`` passed; returns ready indices."""
+        """
+        Block until a sample is ready or ``timeout_s`` passed; returns ready indices.
+
+        A subscription whose last :meth:`take` stopped at its limit counts as ready without
+        waiting (its remaining samples raise no new DATA_AVAILABLE).
+        """
         if not self._handles:
             time.sleep(timeout_s)
             return []
+        if self._maybe_more:
+            timeout_s = 0.0
         if self._wait_set is None:
             self._wait_set = _rclpy.WaitSet(len(self._handles), 0, 0, 0, 0, 0,
                                             self._node.context.handle)
@@ -259,7 +270,8 @@ class StreamReader:
             wait_set.add_subscription(handle)
         wait_set.wait(int(timeout_s * NANOSECONDS_PER_SECOND))
         ready = set(wait_set.get_ready_entities('subscription'))
-        return [index for index, handle in enumerate(self._handles) if handle.pointer in ready]
+        return [index for index, handle in enumerate(self._handles)
+                if handle.pointer in ready or index in self._maybe_more]
 
     def take(self, index, limit, with_receive_time=False):
         """
@@ -285,6 +297,10 @@ class StreamReader:
             # One flag test per sample: the node's and monitor's hot path keeps its pairs.
             taken.append((data, lost, info.get('received_timestamp') or None)
                          if with_receive_time else (data, lost))
+        if len(taken) == limit:
+            self._maybe_more.add(index)
+        else:
+            self._maybe_more.discard(index)
         return taken
 
     def take_received(self, index, limit):
@@ -297,3 +313,4 @@ class StreamReader:
             handle.destroy_when_not_in_use()
         self._handles = []
         self._wait_set = None
+        self._maybe_more = set()
