@@ -40,7 +40,6 @@ import tempfile
 import time
 
 import numpy as np
-import psutil
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_lossless  # noqa: E402, I100 (git archive extraction, launching another tree)
@@ -116,14 +115,7 @@ def node_cpu(tree, duration_s, log_dir):
             'length_m': NODE_SPEED_MPS * (duration_s + 15.0), 'time_scale': 1.0,
             'wait_for_subscribers': 1}, env=env, log_path=log_dir / 'source.log').start()
         time.sleep(8.0)  # past the start: coverage, the monitor's first prediction
-        processes = [psutil.Process(node.pid), psutil.Process(monitor.pid)]
-        before = [p.cpu_times() for p in processes]
-        started = time.monotonic()
-        time.sleep(duration_s)
-        after = [p.cpu_times() for p in processes]
-        wall_s = time.monotonic() - started
-        return [100.0 * ((a.user - b.user) + (a.system - b.system)) / wall_s
-                for a, b in zip(after, before)]
+        return bench_lossless.cpu_percent([node.pid, monitor.pid], duration_s)
     finally:
         for process in (source, node, monitor):
             if process is not None:

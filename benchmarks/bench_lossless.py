@@ -103,6 +103,18 @@ def forces_report(out_bag, reference):
     return min(counts), max(differences, default=float('nan')), bool(exact)
 
 
+def cpu_percent(pids, duration_s):
+    """CPU of each process over the next ``duration_s`` of wall time [% of one core]."""
+    processes = [psutil.Process(pid) for pid in pids]
+    before = [process.cpu_times() for process in processes]
+    started = time.monotonic()
+    time.sleep(duration_s)
+    after = [process.cpu_times() for process in processes]
+    wall_s = time.monotonic() - started
+    return [100.0 * ((a.user - b.user) + (a.system - b.system)) / wall_s
+            for a, b in zip(after, before)]
+
+
 def cpu_at_real_time(env, launch, duration_s, history_options, log_dir):
     """Source (1x) -> node -> monitor for ``duration_s``; CPU % of node and monitor."""
     def start(executable, params, name):
@@ -125,15 +137,9 @@ def cpu_at_real_time(env, launch, duration_s, history_options, log_dir):
         source = start('irregularity_source', source_params, 'cpu-source')
         # Past the start (coverage, the monitor's first prediction), then measure.
         time.sleep(8.0)
-        processes = [psutil.Process(node.pid), psutil.Process(monitor.pid)]
-        before = [p.cpu_times() for p in processes]
-        started = time.monotonic()
-        time.sleep(duration_s)
-        after = [p.cpu_times() for p in processes]
-        wall_s = time.monotonic() - started
+        cpu = cpu_percent([node.pid, monitor.pid], duration_s)
         source.stop()
-        return [100.0 * ((a.user - b.user) + (a.system - b.system)) / wall_s
-                for a, b in zip(after, before)]
+        return cpu
     finally:
         node.stop()
         monitor.stop()
