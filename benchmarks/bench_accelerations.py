@@ -30,10 +30,10 @@ os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')  # as the package sets it (be
 import numpy as np  # noqa: E402 - after the thread setting
 
 from vt_dynamics.analysis.live_comfort import ComfortWindow  # noqa: E402
+from vt_dynamics.engine import force_model  # noqa: E402
+from vt_dynamics.engine import StreamingEngine  # noqa: E402
 from vt_dynamics.io.cdr import AccelTemplate, decode_acceleration_batch  # noqa: E402
 from vt_dynamics.io.cdr import encode_acceleration_batch, encode_force_batch  # noqa: E402
-from vt_dynamics.model import force_model  # noqa: E402
-from vt_dynamics.model.engine import StreamingEngine  # noqa: E402
 from vt_dynamics.model.irregularity import synthesise_ore_profile  # noqa: E402
 from vt_dynamics.model.parameters import VehicleTrackParameters  # noqa: E402
 from vt_dynamics.model.state_space import continuous_state_space  # noqa: E402

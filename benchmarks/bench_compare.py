@@ -47,8 +47,8 @@ import results  # noqa: E402, I100 (benchmarks/results.py: where the figures are
 
 from vt_dynamics.io.bags import BagWriter, write_irregularity  # noqa: E402, I100
 from vt_dynamics.model.irregularity import synthesise_ore_profile  # noqa: E402
-from vt_dynamics.testing.node_process import NodeProcess  # noqa: E402
-from vt_dynamics.testing.ros_env import isolated_ros_env, use_localhost_discovery  # noqa: E402
+from vt_dynamics.ros.domain import isolated_ros_env, use_localhost_discovery  # noqa: E402
+from vt_dynamics.ros.processes import NodeProcess  # noqa: E402
 
 REPOSITORY = bench_lossless.REPOSITORY
 DRIVER = Path(__file__).resolve().parent / 'compare_driver.py'

@@ -28,13 +28,13 @@ import numpy as np
 import psutil
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from vt_dynamics.model.engine import StreamingEngine
+from vt_dynamics.analysis.measure import count_loss, latency_stats
+from vt_dynamics.engine import StreamingEngine
 from vt_dynamics.model.irregularity import synthesise_ore_profile
 from vt_dynamics.model.parameters import VehicleTrackParameters
 from vt_dynamics.ros.background import InProcessNode
-from vt_dynamics.testing.measure import count_loss, latency_stats
-from vt_dynamics.testing.node_process import NodeProcess
-from vt_dynamics.testing.ros_env import isolated_ros_env, use_localhost_discovery
+from vt_dynamics.ros.domain import isolated_ros_env, use_localhost_discovery
+from vt_dynamics.ros.processes import NodeProcess
 
 SPEED_MPS = 250.0 / 3.6
 SPACING_M = 0.25

@@ -25,7 +25,7 @@ from vt_dynamics.files import atomic_write  # noqa: E402
 from vt_dynamics.model.frequency import (DEFAULT_FREQUENCY_POINTS, sigma_q_direct,  # noqa: E402
                                          sigma_q_sweep)
 from vt_dynamics.model.parameters import VehicleTrackParameters  # noqa: E402
-from vt_dynamics.model.study import FIG2_SPEEDS_KMH, PAPER_DAMPING_GRID  # noqa: E402
+from vt_dynamics.studies.paper_study import FIG2_SPEEDS_KMH, PAPER_DAMPING_GRID  # noqa: E402
 
 
 def run(naive_ratios=1, n_points=DEFAULT_FREQUENCY_POINTS):

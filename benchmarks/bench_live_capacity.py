@@ -2,7 +2,7 @@
 How many vehicles one machine runs live: K complete chains at real time, K = 1, 2, 3, ...
 
 Each chain is ``irregularity_source`` -> ``dynamics_node`` -> ``force_monitor`` in its own
-namespace (``/vehicle_<i>``, started from :func:`vt_dynamics.ros.chain.chain_plan` with the
+namespace (``/vehicle_<i>``, started from :func:`vt_dynamics.ros.launch_plan.chain_plan` with the
 package's config files, as ``test_namespaces`` does), every node a process of its own, all on
 one fresh ROS domain per run. The sources run at real time (``time_scale`` 1, 250 km/h, ORE
 low). The sources start once every monitor has its first prediction (sigma_Q and the best
@@ -46,8 +46,8 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 import psutil
 from vt_dynamics import contract
-from vt_dynamics.ros.chain import chain_plan
 from vt_dynamics.ros.domain import isolated_ros_env, MATCH_SETTLE_S, use_localhost_discovery
+from vt_dynamics.ros.launch_plan import chain_plan
 from vt_dynamics.ros.processes import kill_all, NodeProcess
 from vt_dynamics.testing.probe import RosProbe
 import yaml

@@ -38,10 +38,10 @@ import time
 import numpy as np
 import psutil
 from vt_dynamics.io.bags import read_forces, read_irregularity
-from vt_dynamics.testing.chain import run_chain
-from vt_dynamics.testing.node_process import NodeProcess
+from vt_dynamics.ros.domain import isolated_ros_env, use_localhost_discovery
+from vt_dynamics.ros.processes import NodeProcess
+from vt_dynamics.testing.bag_chain import run_chain
 from vt_dynamics.testing.probe import RosProbe
-from vt_dynamics.testing.ros_env import isolated_ros_env, use_localhost_discovery
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_dynamics_node  # noqa: E402, I100, I202 (the latency probe, reused)

@@ -29,8 +29,7 @@ os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 import numpy as np  # noqa: E402 - after the thread setting
 from scipy.signal import dlsim  # noqa: E402
 
-from vt_dynamics.model.engine import (DEFAULT_SUBSTEPS, DiscreteForceModel,  # noqa: E402
-                                      StreamingEngine)
+from vt_dynamics.engine import DEFAULT_SUBSTEPS, DiscreteForceModel, StreamingEngine  # noqa: E402
 from vt_dynamics.model.irregularity import synthesise_ore_profile  # noqa: E402
 from vt_dynamics.model.parameters import VehicleTrackParameters  # noqa: E402
 

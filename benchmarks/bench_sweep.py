@@ -29,9 +29,9 @@ for _name in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
     os.environ.setdefault(_name, '1')
 
 from dask import distributed  # noqa: E402 - after the thread setting
-from vt_dynamics.cli.sweep import build_spec  # noqa: E402
+from vt_dynamics.cli.sweep_command import build_spec  # noqa: E402
 from vt_dynamics.fleet.cluster import dask_client  # noqa: E402
-from vt_dynamics.fleet.sweep import run_sweep  # noqa: E402
+from vt_dynamics.fleet.sweep_grid import run_sweep  # noqa: E402
 from vt_dynamics.model.frequency import DEFAULT_FREQUENCY_POINTS  # noqa: E402
 
 DEFAULT_GRID = ('primary_damping_ratio=0.05:0.40:8', 'wheelset_mass_kg=1400:1800:5',

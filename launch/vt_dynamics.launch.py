@@ -11,7 +11,8 @@ Arguments (``name:=value``):
   ``/**/<node name>`` (it then matches in any namespace), applied after each node's
   ``config/<node>.yaml`` from the package's share directory.
 
-The plan (which node gets which files and parameters) is :func:`vt_dynamics.ros.chain.chain_plan`,
+The plan (which node gets which files and parameters) is
+:func:`vt_dynamics.ros.launch_plan.chain_plan`,
 the same the tests use. Needs a ROS 2 install with launch and launch_ros
 (``ros2 launch vt_dynamics vt_dynamics.launch.py namespace:=train_1``).
 """
@@ -24,7 +25,7 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from vt_dynamics.ros.chain import chain_plan
+from vt_dynamics.ros.launch_plan import chain_plan
 
 PACKAGE = 'vt_dynamics'
 

@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from vt_dynamics import contract
+from vt_dynamics.analysis.measure import latest_status_values
 from vt_dynamics.io.bags import read_accelerations, read_forces, read_irregularity
-from vt_dynamics.testing.measure import latest_status_values
 from vt_dynamics.testing.probe import reliable_qos
 
 

@@ -22,13 +22,13 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from vt_dynamics import contract
-from vt_dynamics.model.engine import InputLimits, REJECTION_KINDS, StreamingEngine
+from vt_dynamics.engine import InputLimits, REJECTION_KINDS, StreamingEngine
 from vt_dynamics.model.irregularity import SpeedSchedule, synthesise_ore_profile
 from vt_dynamics.model.parameters import VehicleTrackParameters
 from vt_dynamics.nodes.ros_parameters import DEFAULT_DAMPING_RATIOS
 from vt_dynamics.ros.background import InProcessNode
-from vt_dynamics.testing.node_process import NodeProcess
-from vt_dynamics.testing.ros_env import isolated_ros_env
+from vt_dynamics.ros.domain import isolated_ros_env
+from vt_dynamics.ros.processes import NodeProcess
 
 
 CONFIG_DIR = Path(__file__).resolve().parents[2] / 'config'

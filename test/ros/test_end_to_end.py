@@ -26,10 +26,10 @@ import pytest
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from vt_dynamics import contract
+from vt_dynamics.analysis.measure import count_loss
 from vt_dynamics.model.frequency import sigma_q
 from vt_dynamics.model.parameters import VehicleTrackParameters
 from vt_dynamics.ros.background import InProcessNode
-from vt_dynamics.testing.measure import count_loss
 
 
 LENGTH_M = 20000.0

@@ -15,8 +15,8 @@ import pytest
 
 from vt_dynamics.model.irregularity import cosine_dip, SpeedSchedule, synthesise_ore_profile
 from vt_dynamics.model.irregularity import write_profile_csv
-from vt_dynamics.testing.node_process import NodeProcess
-from vt_dynamics.testing.ros_env import isolated_ros_env
+from vt_dynamics.ros.domain import isolated_ros_env
+from vt_dynamics.ros.processes import NodeProcess
 
 
 CONFIG_DIR = Path(__file__).resolve().parents[2] / 'config'

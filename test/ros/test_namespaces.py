@@ -1,7 +1,8 @@
 """
 Vehicles side by side: two complete chains in two namespaces, and the launch plan.
 
-The chains are started from :func:`vt_dynamics.ros.chain.chain_plan`, the plan the launch file
+The chains are started from :func:`vt_dynamics.ros.launch_plan.chain_plan`, the plan the
+launch file
 uses, with the package's config files and one parameter file per vehicle keyed ``/**/<node>``.
 """
 
@@ -15,8 +16,8 @@ import pytest
 from vt_dynamics import contract
 from vt_dynamics.model.frequency import sigma_q
 from vt_dynamics.model.parameters import VehicleTrackParameters
-from vt_dynamics.ros.chain import chain_plan
 from vt_dynamics.ros.domain import MATCH_SETTLE_S
+from vt_dynamics.ros.launch_plan import chain_plan
 import yaml
 
 ROOT = Path(__file__).resolve().parents[2]

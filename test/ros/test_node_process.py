@@ -6,7 +6,7 @@ import textwrap
 import psutil
 import pytest
 
-from vt_dynamics.testing.node_process import NodeProcess, running_processes
+from vt_dynamics.ros.processes import NodeProcess, running_processes
 
 PUBLISHER_CODE = textwrap.dedent("""
     import signal, sys, time

@@ -17,7 +17,7 @@ from geometry_msgs.msg import WrenchStamped
 import pytest
 
 from vt_dynamics import contract
-from vt_dynamics.testing.node_process import console_script
+from vt_dynamics.ros.processes import console_script
 
 ROOT = Path(__file__).resolve().parents[2]
 FORCE_TOPICS = [f'/wheel_force/axle_{axle}' for axle in range(1, 5)]

@@ -16,7 +16,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 import numpy as np
 import pytest
 
-from vt_dynamics.model.engine import REJECTION_KINDS
+from vt_dynamics.engine import REJECTION_KINDS
 from vt_dynamics.testing.hil import (concatenate_profiles, HilRun, limits_from_node_params,
                                      ore_profile, Profile, reference_run)
 

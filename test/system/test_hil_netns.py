@@ -14,12 +14,12 @@ import textwrap
 import numpy as np
 import pytest
 
+from vt_dynamics.analysis.measure import count_loss
 from vt_dynamics.model.profile_source import build_profile, build_schedule, relative_stamps_ns
+from vt_dynamics.ros.domain import isolated_ros_env
+from vt_dynamics.ros.processes import console_script, NodeProcess, ros_args
 from vt_dynamics.testing.hil import reference_run
-from vt_dynamics.testing.measure import count_loss
 from vt_dynamics.testing.netns import namespace_support, TwoHostNetwork
-from vt_dynamics.testing.node_process import console_script, NodeProcess, ros_args
-from vt_dynamics.testing.ros_env import isolated_ros_env
 
 
 SOURCE = {'track': 'low', 'seed': 21, 'spacing_m': 0.25, 'length_m': 400.0,

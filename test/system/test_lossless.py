@@ -14,10 +14,10 @@ import sys
 import numpy as np
 import pytest
 
+from vt_dynamics.engine import StreamingEngine
 from vt_dynamics.io.bags import read_forces, read_irregularity
-from vt_dynamics.model.engine import StreamingEngine
 from vt_dynamics.model.parameters import VehicleTrackParameters
-from vt_dynamics.testing.chain import FORCE_TOPICS, run_chain
+from vt_dynamics.testing.bag_chain import FORCE_TOPICS, run_chain
 
 
 VT_DYNAMICS = str(Path(sys.executable).parent / 'vt-dynamics')

@@ -19,7 +19,7 @@ from vt_dynamics import contract
 from vt_dynamics.analysis.live_comfort import ComfortWindow
 from vt_dynamics.analysis.measure import latest_status_values
 from vt_dynamics.io.bags import read_accelerations
-from vt_dynamics.testing.chain import run_chain
+from vt_dynamics.testing.bag_chain import run_chain
 
 
 VT_DYNAMICS = str(Path(sys.executable).parent / 'vt-dynamics')

@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 from vt_dynamics.cli.main import main
 from vt_dynamics.fleet.cluster import dask_client
-from vt_dynamics.fleet.sweep import run_sweep
+from vt_dynamics.fleet.sweep_grid import run_sweep
 from vt_dynamics.model.frequency import best_primary_damping, sigma_q_sweep
 from vt_dynamics.model.parameters import VehicleTrackParameters
-from vt_dynamics.model.sweep import (Block, SweepSpec)
+from vt_dynamics.studies.parameter_sweep import Block, SweepSpec
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER_SWEEP = ROOT / 'config' / 'sweeps' / 'paper_figures.yaml'

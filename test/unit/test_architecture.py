@@ -1,15 +1,18 @@
 """
-The architecture's rules, checked on the source: the import graph and the one contract.
+The architecture's rules, checked on the source: the import graph by folder and the one contract.
 
-- Nothing in the product layers (``cli``, ``nodes``, ``io``, ``model``, ``analysis``) imports
-  the test kit (``vt_dynamics.testing``); the kit and the product share ``vt_dynamics.ros``.
-- ``model``, ``analysis`` and ``contract`` import nothing of ROS, checked on the source and by
-  importing them in a fresh interpreter.
+- Each folder of the package imports only the folders below it (:data:`MAY_IMPORT`, the table
+  of ``doc/architecture.md``): the physics (``model``) knows nothing of the engine, the engine
+  nothing of bags or ROS, the nodes use the runtime (``ros``), and only ``cli`` and the test
+  kit (``testing``) sit on top; nothing in the product imports the test kit.
+- ``model``, ``engine``, ``analysis``, ``studies``, ``io``, ``fleet`` and ``contract`` import
+  nothing of ROS, checked on the source and by importing them in a fresh interpreter.
 - Topic names and the nanosecond constant are written only in ``vt_dynamics/contract.py``.
-- No source module is over 500 lines.
+- Module names are distinct across folders (no two ``sweep.py``).
 """
 
 import ast
+from collections import Counter
 from pathlib import Path
 import re
 import subprocess
@@ -20,13 +23,28 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[2] / 'vt_dynamics'
 CONTRACT = PACKAGE / 'contract.py'
-PRODUCT_LAYERS = ('cli', 'nodes', 'io', 'model', 'analysis', 'fleet')
-ROS_FREE_LAYERS = ('model', 'analysis', 'fleet')
+#: The folders (and top-level modules) of the package, and what each may import of the package.
+_BASE = {'contract', 'files', '__version__'}
+MAY_IMPORT = {
+    'contract': set(),
+    'files': set(),
+    'model': _BASE,
+    'engine': _BASE | {'model'},
+    'analysis': _BASE | {'model'},
+    'studies': _BASE | {'model', 'engine', 'analysis'},
+    'io': _BASE | {'model', 'engine', 'analysis'},
+    'fleet': _BASE | {'model', 'engine', 'analysis', 'studies', 'io'},
+    'ros': _BASE | {'model', 'engine', 'analysis', 'io'},
+    'nodes': _BASE | {'model', 'engine', 'analysis', 'io', 'ros'},
+    'cli': _BASE | {'model', 'engine', 'analysis', 'studies', 'io', 'fleet', 'ros', 'nodes'},
+    'testing': _BASE | {'model', 'engine', 'analysis', 'studies', 'io', 'ros', 'nodes'},
+}
+ROS_FREE_LAYERS = ('model', 'engine', 'analysis', 'studies', 'io', 'fleet')
 #: Top-level modules that are ROS (or need it), and the package's own ROS layers.
 ROS_MODULES = ('rclpy', 'rcl_interfaces', 'builtin_interfaces', 'std_msgs', 'geometry_msgs',
                'diagnostic_msgs', 'trajectory_msgs', 'std_srvs', 'rosgraph_msgs', 'rosidl',
-               'launch', 'launch_ros', 'ament_index_python', 'vt_dynamics.nodes',
-               'vt_dynamics.ros', 'vt_dynamics.cli', 'vt_dynamics.testing')
+               'lifecycle_msgs', 'launch', 'launch_ros', 'ament_index_python',
+               'vt_dynamics.nodes', 'vt_dynamics.ros', 'vt_dynamics.cli', 'vt_dynamics.testing')
 #: A string that names one of the contract's topics.
 TOPIC_LITERAL = re.compile(r'track/irregularity|wheel_force/|/wheel_force|(^|[\s(`])/diagnostics'
                            r'\b|(^|[\s(`])/clock\b')
@@ -66,25 +84,52 @@ def _is_under(module, prefix):
     return module == prefix or module.startswith(prefix + '.')
 
 
+def _layer(name):
+    """Return the folder (or top-level module) of a dotted module name of the package."""
+    parts = name.split('.')
+    return parts[1] if len(parts) > 1 else ''
+
+
 def test_module_discovery_sees_the_layers():
     names = {name for name, _ in modules()}
-    for layer in PRODUCT_LAYERS + ('ros', 'testing'):
+    for layer in MAY_IMPORT:
         assert f'vt_dynamics.{layer}' in names
-    # The import parser resolves relative imports (the model layer uses them).
+    # Every folder of the package has its rule.
+    assert {_layer(name) for name in names} - {''} == set(MAY_IMPORT)
+    # The import parser resolves relative imports and `from package import module`.
     modes = dict(modules())['vt_dynamics.model.modes']
     assert 'vt_dynamics.model.assembly' in imports_of('vt_dynamics.model.modes', modes)
 
 
 @pytest.mark.parametrize('name,path', modules(), ids=[name for name, _ in modules()])
 def test_import_graph(name, path):
-    layer = name.split('.')[1] if '.' in name else ''
-    imported = imports_of(name, path)
-    if layer in PRODUCT_LAYERS:
-        offending = [m for m in imported if _is_under(m, 'vt_dynamics.testing')]
-        assert not offending, f'{name} imports the test kit: {offending}'
+    layer = _layer(name)
+    if not layer:
+        return
+    allowed = MAY_IMPORT[layer] | {layer}
+    offending = sorted({m for m in imports_of(name, path)
+                        if m.startswith('vt_dynamics.') and _layer(m) not in allowed})
+    assert not offending, (f'{name} ({layer}/) may import only {sorted(allowed)}; '
+                           f'it imports {offending}')
     if layer in ROS_FREE_LAYERS or name == 'vt_dynamics.contract':
-        offending = [m for m in imported if any(_is_under(m, ros) for ros in ROS_MODULES)]
+        offending = [m for m in imports_of(name, path)
+                     if any(_is_under(m, ros) for ros in ROS_MODULES)]
         assert not offending, f'{name} imports ROS: {offending}'
+
+
+def test_the_rule_table_catches_an_upward_import():
+    engine = dict(modules())['vt_dynamics.engine.streaming']
+    assert all(_layer(m) in MAY_IMPORT['engine'] | {'engine'}
+               for m in imports_of('vt_dynamics.engine.streaming', engine)
+               if m.startswith('vt_dynamics.'))
+    # An import of the nodes from the engine would be outside its rule.
+    assert 'nodes' not in MAY_IMPORT['engine'] and 'testing' not in MAY_IMPORT['cli']
+
+
+def test_module_names_are_distinct():
+    stems = Counter(path.stem for _, path in modules() if path.stem != '__init__')
+    repeated = sorted(stem for stem, count in stems.items() if count > 1)
+    assert not repeated, f'module names used in more than one folder: {repeated}'
 
 
 def test_ros_free_layers_import_without_rclpy():

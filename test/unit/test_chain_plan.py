@@ -6,7 +6,7 @@ import re
 
 import pytest
 
-from vt_dynamics.ros.chain import chain_plan, EXECUTABLES, normalise_namespace
+from vt_dynamics.ros.launch_plan import chain_plan, EXECUTABLES, normalise_namespace
 import yaml
 
 ROOT = Path(__file__).resolve().parents[2]

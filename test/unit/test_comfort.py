@@ -18,12 +18,10 @@ import pytest
 from scipy.signal import freqs_zpk
 
 from vt_dynamics.analysis.comfort import (comfort_class, sperling_comfort,
-                                          sperling_correction_vertical,
-                                          sperling_index_from_psd,
-                                          sperling_index_from_time_series,
-                                          sperling_index_harmonic, weighted_rms_from_psd,
-                                          weighted_rms_from_time_series, weighting_response,
-                                          weighting_zpk)
+                                          sperling_correction_vertical, sperling_index_from_psd,
+                                          sperling_index_from_time_series, sperling_index_harmonic,
+                                          weighted_rms_from_psd, weighted_rms_from_time_series,
+                                          weighting_response, weighting_zpk)
 
 #: ISO 8041-1:2017 Table B.1, Wb: (band number n, factor).
 WB_TABLE = ((-10, 0.02494), (-9, 0.03941), (-8, 0.06198), (-7, 0.09645), (-6, 0.1464),
@@ -154,7 +152,7 @@ def test_comfort_command_prints_the_predicted_table():
     import sys
     from pathlib import Path
 
-    from vt_dynamics.cli.comfort import comfort_table
+    from vt_dynamics.cli.comfort_command import comfort_table
     from vt_dynamics.model.parameters import VehicleTrackParameters
     completed = subprocess.run(
         [str(Path(sys.executable).parent / 'vt-dynamics'), 'comfort', '--compare-rigid'],

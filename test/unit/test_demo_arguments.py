@@ -6,7 +6,7 @@ import py_compile
 import subprocess
 
 
-from vt_dynamics.testing.node_process import console_script
+from vt_dynamics.ros.processes import console_script
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -18,7 +18,7 @@ def test_launch_file_compiles_and_starts_the_three_nodes():
     names = {node.name for node in ast.walk(tree) if isinstance(node, ast.FunctionDef)}
     assert 'generate_launch_description' in names
     # The nodes come from the chain plan (test_namespaces checks the plan and the arguments).
-    from vt_dynamics.ros.chain import EXECUTABLES
+    from vt_dynamics.ros.launch_plan import EXECUTABLES
     assert EXECUTABLES == ('irregularity_source', 'dynamics_node', 'force_monitor')
     assert 'chain_plan' in {node.func.id for node in ast.walk(tree)
                             if isinstance(node, ast.Call) and isinstance(node.func, ast.Name)}

@@ -6,11 +6,10 @@ import numpy as np
 import pytest
 from scipy.interpolate import CubicSpline
 
+from vt_dynamics.engine import (ACCELERATION_POINTS, DiscreteForceModel, EngineError, InputLimits,
+                                ProfileWindow, rate_to_period_ns, REJECTION_KINDS, StreamingEngine)
 from vt_dynamics.model.carbody_response import (carbody_acceleration_rms,
                                                 simulate_carbody_acceleration)
-from vt_dynamics.model.engine import (ACCELERATION_POINTS, DiscreteForceModel, EngineError,
-                                      InputLimits, ProfileWindow, rate_to_period_ns,
-                                      REJECTION_KINDS, StreamingEngine)
 from vt_dynamics.model.frequency import sigma_q
 from vt_dynamics.model.irregularity import synthesise_ore_profile
 from vt_dynamics.model.parameters import VehicleTrackParameters

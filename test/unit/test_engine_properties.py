@@ -16,7 +16,7 @@ from hypothesis import given, strategies as st
 import numpy as np
 import pytest
 
-from vt_dynamics.model.engine import EngineOutput, StreamingEngine
+from vt_dynamics.engine import EngineOutput, StreamingEngine
 from vt_dynamics.model.parameters import VehicleTrackParameters
 
 INT64 = np.iinfo(np.int64)

@@ -5,11 +5,11 @@ import pytest
 
 from vt_dynamics.analysis.bands import band_power
 from vt_dynamics.analysis.spectra import welch_psd
-from vt_dynamics.model.engine import StreamingEngine
+from vt_dynamics.engine import StreamingEngine
 from vt_dynamics.model.frequency import force_psd, ModalForceResponse, sigma_q
 from vt_dynamics.model.parameters import VehicleTrackParameters
-from vt_dynamics.model.prediction import PredictionCache
 from vt_dynamics.model.profile_source import build_profile, build_schedule, relative_stamps_ns
+from vt_dynamics.nodes.monitor_prediction import PredictionCache
 
 PARAMS = VehicleTrackParameters()
 BAND_M = (3.0, 100.0)

@@ -12,7 +12,7 @@ from vt_dynamics.model.frequency import (_DecoupledSetResponse, best_primary_dam
 from vt_dynamics.model.ore import (ore_band_variance, ore_psd, ore_psd_temporal, track_level,
                                    TRACK_LEVELS)
 from vt_dynamics.model.parameters import VehicleTrackParameters
-from vt_dynamics.model.study import curve_crossings, PAPER_DAMPING_GRID
+from vt_dynamics.studies.paper_study import curve_crossings, PAPER_DAMPING_GRID
 
 TABLE_1 = VehicleTrackParameters()
 V250 = 250.0 / 3.6

@@ -13,11 +13,10 @@ import numpy as np
 import pytest
 
 from vt_dynamics.cli.main import main
-from vt_dynamics.model import isolated_defect
-from vt_dynamics.model.engine import (DEFAULT_SUBSTEPS, DiscreteForceModel, EngineError,
-                                      StreamingEngine)
-from vt_dynamics.model.isolated_defect import compare_p2, jenkins_p2_n, p2_lowpass
+from vt_dynamics.engine import DEFAULT_SUBSTEPS, DiscreteForceModel, EngineError, StreamingEngine
 from vt_dynamics.model.parameters import VehicleTrackParameters
+from vt_dynamics.studies import isolated_defect
+from vt_dynamics.studies.isolated_defect import compare_p2, jenkins_p2_n, p2_lowpass
 
 PARAMS = VehicleTrackParameters()
 SPEED_MPS = 250.0 / 3.6

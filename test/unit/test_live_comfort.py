@@ -4,12 +4,11 @@ import numpy as np
 import pytest
 
 from vt_dynamics.analysis.comfort import (iso2631_comfort, sperling_index_from_psd,
-                                          sperling_index_from_time_series,
-                                          sperling_ride_quality, weight_time_series,
-                                          weighted_rms_from_psd)
+                                          sperling_index_from_time_series, sperling_ride_quality,
+                                          weight_time_series, weighted_rms_from_psd)
 from vt_dynamics.analysis.live_comfort import ComfortWindow, predicted_comfort
+from vt_dynamics.engine import StreamingEngine
 from vt_dynamics.model.carbody_response import predicted_acceleration_spectrum
-from vt_dynamics.model.engine import StreamingEngine
 from vt_dynamics.model.irregularity import synthesise_ore_profile
 from vt_dynamics.model.parameters import VehicleTrackParameters
 

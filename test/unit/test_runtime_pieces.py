@@ -10,7 +10,7 @@ from vt_dynamics import contract
 from vt_dynamics.files import atomic_output, atomic_write
 from vt_dynamics.model.frequency import best_primary_damping, sigma_q
 from vt_dynamics.model.parameters import VehicleTrackParameters
-from vt_dynamics.model.prediction import PredictionCache
+from vt_dynamics.nodes.monitor_prediction import PredictionCache
 
 SPEED_MPS = 250.0 / 3.6
 BAND_M = (3.0, 100.0)

@@ -12,7 +12,7 @@ import sys
 import numpy as np
 import pytest
 from vt_dynamics.cli.main import main
-from vt_dynamics.model.engine import DEFAULT_SUBSTEPS
+from vt_dynamics.engine import DEFAULT_SUBSTEPS
 from vt_dynamics.model.frequency import best_primary_damping, sigma_q
 from vt_dynamics.model.parameters import VehicleTrackParameters
 

@@ -6,11 +6,12 @@ from pathlib import Path
 
 import pytest
 from vt_dynamics.cli.main import main
-from vt_dynamics.fleet.sweep import plan_tasks, run_sweep
+from vt_dynamics.fleet.sweep_grid import plan_tasks, run_sweep
 from vt_dynamics.fleet.tables import read_table, write_table
 from vt_dynamics.model.parameters import VehicleTrackParameters
-from vt_dynamics.model.study import PAPER_DAMPING_GRID, paper_sweep_spec
-from vt_dynamics.model.sweep import Block, load_sweep_spec, parse_values, SweepError, SweepSpec
+from vt_dynamics.studies.paper_study import PAPER_DAMPING_GRID, paper_sweep_spec
+from vt_dynamics.studies.parameter_sweep import (Block, load_sweep_spec, parse_values, SweepError,
+                                                 SweepSpec)
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER_SWEEP = ROOT / 'config' / 'sweeps' / 'paper_figures.yaml'

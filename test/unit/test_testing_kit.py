@@ -5,11 +5,11 @@ import math
 import numpy as np
 import pytest
 
+from vt_dynamics.analysis import measure
 from vt_dynamics.ros import domain
-from vt_dynamics.testing import measure
-from vt_dynamics.testing.node_process import ros_args
-from vt_dynamics.testing.ros_env import (allocate_domain_id, domain_range, isolated_ros_env,
-                                         worker_domain_range)
+from vt_dynamics.ros.domain import (allocate_domain_id, domain_range, isolated_ros_env,
+                                    worker_domain_range)
+from vt_dynamics.ros.processes import ros_args
 
 
 def test_domain_ids_unique_and_in_range(monkeypatch):

@@ -46,7 +46,7 @@ import math
 
 import numpy as np
 
-from .spectra import welch_psd
+from vt_dynamics.analysis.spectra import welch_psd
 
 
 @dataclass(frozen=True)

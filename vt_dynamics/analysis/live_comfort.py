@@ -22,12 +22,11 @@ import math
 
 import numpy as np
 
+from vt_dynamics.analysis.comfort import sperling_index_from_psd, weighted_rms_from_psd
+from vt_dynamics.analysis.spectra import welch_psd
 from vt_dynamics.contract import NANOSECONDS_PER_SECOND
 from vt_dynamics.model.carbody_response import predicted_acceleration_spectrum
 from vt_dynamics.model.ore import DEFAULT_WAVELENGTH_BAND_M
-
-from .comfort import sperling_index_from_psd, weighted_rms_from_psd
-from .spectra import welch_psd
 
 #: Relative deviation of a step from the window's sample period that restarts the window.
 PERIOD_TOLERANCE = 0.01

@@ -17,7 +17,7 @@ import time
 from vt_dynamics import contract
 from vt_dynamics.cli.main import CliError
 
-#: The axle whose sigma_Q the advice minimises (model/prediction.py: ADVISED_AXLE).
+#: The axle whose sigma_Q the advice minimises (nodes/monitor_prediction.py: ADVISED_AXLE).
 ADVISED_AXLE = 4
 
 
@@ -58,7 +58,7 @@ def run_apply_advice(args):
     from rcl_interfaces.srv import SetParameters
 
     from vt_dynamics.ros.background import InProcessNode
-    from vt_dynamics.ros.chain import normalise_namespace
+    from vt_dynamics.ros.launch_plan import normalise_namespace
 
     if not args.timeout > 0.0:
         raise CliError(f'--timeout must be > 0 s, got {args.timeout!r}')

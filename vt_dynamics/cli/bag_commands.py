@@ -143,7 +143,7 @@ def run_replay(args):
 
     from vt_dynamics.ros.background import message_class
 
-    from vt_dynamics.nodes.streams import stream_qos
+    from vt_dynamics.ros.streams import stream_qos
     if args.flow_control and args.qos_reliability != 'reliable':
         raise CliError('--flow-control needs --qos-reliability reliable')
     qos = stream_qos(args.qos_reliability, args.qos_depth,
@@ -238,7 +238,7 @@ def _replay_once(args, start_ns, topics, publishers, clock_publisher, clock_clas
     t0_bag = None
     last_clock_wall = -1.0
     progress['previous_bag_ns'] = None
-    from vt_dynamics.nodes.streams import publish_until_sent
+    from vt_dynamics.ros.streams import publish_until_sent
 
     def publish_clock(bag_ns):
         clock_publisher.publish(clock_class(clock=_ns_to_time_msg(time_class, bag_ns)))
@@ -316,7 +316,7 @@ class _Recorder:
     """Graph discovery and raw subscriptions, taken in bulk with their sequence numbers."""
 
     def __init__(self, node, writer, patterns, history, depth):
-        from vt_dynamics.nodes.streams import StreamReader
+        from vt_dynamics.ros.streams import StreamReader
         self.node = node
         self.writer = writer
         self.patterns = patterns

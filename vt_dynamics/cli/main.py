@@ -21,14 +21,14 @@ OPTIONAL_MODULE_EXTRAS = {
 
 #: Subcommand modules, in the order ``--help`` lists them.
 SUBCOMMAND_MODULES = (
-    'vt_dynamics.cli.study',
-    'vt_dynamics.cli.sweep',
+    'vt_dynamics.cli.study_commands',
+    'vt_dynamics.cli.sweep_command',
     'vt_dynamics.cli.bag_commands',
     'vt_dynamics.cli.offline_commands',
-    'vt_dynamics.cli.demo',
+    'vt_dynamics.cli.demo_command',
     'vt_dynamics.cli.advice',
-    'vt_dynamics.cli.comfort',
-    'vt_dynamics.cli.view',
+    'vt_dynamics.cli.comfort_command',
+    'vt_dynamics.cli.view_command',
 )
 
 

@@ -14,10 +14,9 @@ import time
 from vt_dynamics.cli import fleet_process
 from vt_dynamics.cli.main import CliError
 from vt_dynamics.contract import NANOSECONDS_PER_SECOND
+from vt_dynamics.engine import check_substeps, DEFAULT_SUBSTEPS, InputLimits, rate_to_period_ns
 from vt_dynamics.io.bags import BagWriter, IRREGULARITY_TOPIC, STORAGES, write_irregularity
 from vt_dynamics.io.processing import process_bag
-from vt_dynamics.model.engine import (check_substeps, DEFAULT_SUBSTEPS, InputLimits,
-                                      rate_to_period_ns)
 from vt_dynamics.model.irregularity import write_profile_csv
 from vt_dynamics.model.parameters import VehicleTrackParameters
 from vt_dynamics.model.profile_source import build_profile, build_schedule, relative_stamps_ns

@@ -24,11 +24,11 @@ from pathlib import Path
 import time
 
 from vt_dynamics import __version__
+from vt_dynamics.engine import DEFAULT_SUBSTEPS, InputLimits
 from vt_dynamics.files import atomic_write
 from vt_dynamics.fleet.summary import default_limits, NUMBER_COLUMNS, summarise
 from vt_dynamics.io.bags import IRREGULARITY_TOPIC
 from vt_dynamics.io.processing import run_bag
-from vt_dynamics.model.engine import DEFAULT_SUBSTEPS, InputLimits
 
 #: Version of the record layout; a record of another layout is not trusted.
 RECORD_SCHEMA = 1

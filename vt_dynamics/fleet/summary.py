@@ -22,7 +22,7 @@ from vt_dynamics.analysis.limits import (check_wheel_forces, DEFAULT_WARN_FRACTI
                                          worst)
 from vt_dynamics.analysis.running import RunRms
 from vt_dynamics.analysis.track_quality import d1_window_std
-from vt_dynamics.model.engine import REJECTION_KINDS, RESYNC_KINDS
+from vt_dynamics.engine import REJECTION_KINDS, RESYNC_KINDS
 
 #: Length of a summary section [m].
 KILOMETRE_M = 1000.0

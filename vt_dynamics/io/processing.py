@@ -1,7 +1,7 @@
 """
 Offline processing: a bag of irregularity samples in, the same wheel forces as the live node out.
 
-The samples are fed to :class:`vt_dynamics.model.engine.StreamingEngine`, the code the live
+The samples are fed to :class:`vt_dynamics.engine.StreamingEngine`, the code the live
 node runs, so ``vt-dynamics process`` and the node cannot disagree; no rclpy is needed. The
 output bag holds the four wheel-force topics and the three carbody acceleration topics (same
 types, frame ids and stamps as the node) plus a copy of the input messages, and is written
@@ -15,12 +15,12 @@ import time
 import numpy as np
 
 from vt_dynamics import contract
+from vt_dynamics.engine import DEFAULT_SUBSTEPS, InputLimits, StreamingEngine
 from vt_dynamics.files import atomic_output
 from vt_dynamics.io.bags import ACCELERATION_TOPICS, BagError, BagWriter, decode_irregularity
 from vt_dynamics.io.bags import FORCE_TOPICS, FORCE_TYPE, IRREGULARITY_TOPIC, IRREGULARITY_TYPE
 from vt_dynamics.io.bags import read_raw_topic
 from vt_dynamics.io.cdr import encode_accel_stamped_array, encode_wrench_stamped_array
-from vt_dynamics.model.engine import DEFAULT_SUBSTEPS, InputLimits, StreamingEngine
 
 #: Samples per engine push: bounds memory of the intermediate arrays (about 5 kB per sample at
 #: 5 substeps) and paces progress; the outputs do not depend on it.

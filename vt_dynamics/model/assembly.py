@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .carbody import bending_modes
+from vt_dynamics.model.carbody import bending_modes
 
 
 @dataclass(frozen=True)

@@ -20,11 +20,11 @@ in place of the force FRF, ``sigma_a^2 = (1/pi) integral G(w) |H_a(w)|^2 dw``.
 
 import numpy as np
 
-from .assembly import assemble_coupled
-from .carbody import bending_modes
-from .frequency import DEFAULT_FREQUENCY_POINTS, frequency_grid
-from .ore import DEFAULT_WAVELENGTH_BAND_M, ore_psd_temporal
-from .state_space import continuous_state_space, discretise_bilinear, StateSpace
+from vt_dynamics.model.assembly import assemble_coupled
+from vt_dynamics.model.carbody import bending_modes
+from vt_dynamics.model.frequency import DEFAULT_FREQUENCY_POINTS, frequency_grid
+from vt_dynamics.model.ore import DEFAULT_WAVELENGTH_BAND_M, ore_psd_temporal
+from vt_dynamics.model.state_space import continuous_state_space, discretise_bilinear, StateSpace
 
 #: The named points of the carbody: above the front pivot, the centre, above the rear pivot.
 CARBODY_POINTS = ('front_pivot', 'centre', 'rear_pivot')

@@ -7,8 +7,8 @@ reachable there) to keep each module under the project's 500-line limit.
 
 import numpy as np
 
-from .assembly import EXCITATION_MODES
-from .state_space import continuous_state_space
+from vt_dynamics.model.assembly import EXCITATION_MODES
+from vt_dynamics.model.state_space import continuous_state_space
 
 
 class _DecoupledSetResponse:

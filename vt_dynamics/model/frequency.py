@@ -12,10 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .assembly import assemble_coupled, assemble_decoupled, EXCITATION_MODES
-from .decoupled import _DecoupledSetResponse, _PairWorkspace
-from .ore import DEFAULT_WAVELENGTH_BAND_M, ore_psd_temporal
-from .state_space import continuous_state_space
+from vt_dynamics.model.assembly import assemble_coupled, assemble_decoupled, EXCITATION_MODES
+from vt_dynamics.model.decoupled import _DecoupledSetResponse, _PairWorkspace
+from vt_dynamics.model.ore import DEFAULT_WAVELENGTH_BAND_M, ore_psd_temporal
+from vt_dynamics.model.state_space import continuous_state_space
 
 #: Integration points of the sigma integral (43); convergence is tested against 4x more.
 DEFAULT_FREQUENCY_POINTS = 3000

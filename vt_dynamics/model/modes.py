@@ -15,8 +15,8 @@ import math
 
 import numpy as np
 
-from .assembly import assemble_coupled
-from .state_space import continuous_state_space
+from vt_dynamics.model.assembly import assemble_coupled
+from vt_dynamics.model.state_space import continuous_state_space
 
 #: Ordinal names of the carbody bending modes (paper index n = 2, 3, ...).
 _ORDINALS = ('first', 'second', 'third', 'fourth', 'fifth', 'sixth', 'seventh', 'eighth')

@@ -12,7 +12,8 @@ import numpy as np
 
 from vt_dynamics.contract import NANOSECONDS_PER_SECOND
 
-from .irregularity import cosine_dip, read_profile_csv, SpeedSchedule, synthesise_ore_profile
+from vt_dynamics.model.irregularity import (cosine_dip, read_profile_csv, SpeedSchedule,
+                                            synthesise_ore_profile)
 
 
 def build_profile(track='low', wavelength_min_m=3.0, wavelength_max_m=100.0, seed=0,

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from .assembly import assemble_coupled
+from vt_dynamics.model.assembly import assemble_coupled
 
 
 @dataclass(frozen=True)

@@ -3,13 +3,13 @@ The live dynamics node: irregularity samples in, per-axle dynamic wheel forces o
 
 Topics, parameters, diagnostics keys, QoS and the service: ``doc/nodes/dynamics_node.md``
 (its reference part generated from this module); names from :mod:`vt_dynamics.contract`.
-This module is a thin rclpy adapter around :class:`vt_dynamics.model.engine.StreamingEngine`:
+This module is a thin rclpy adapter around :class:`vt_dynamics.engine.StreamingEngine`:
 every number it publishes comes from the engine, whose outputs do not depend on how the
 samples are grouped (one per message live, all that a wake-up took at once when the input is
 ahead), so the node, ``vt-dynamics process`` and the tests agree bit for bit. Time follows the
 input stamps, never the wall clock.
 
-Input is taken in bulk with DDS sequence numbers (:mod:`vt_dynamics.nodes.streams`): samples
+Input is taken in bulk with DDS sequence numbers (:mod:`vt_dynamics.ros.streams`): samples
 lost in transport are counted (``input_lost``) and the engine re-synchronises after them.
 Outputs are pre-serialised CDR (:mod:`vt_dynamics.io.cdr`); per-axle topics without a matched
 reader are not published, the batch topic always is. The vertical carbody accelerations (the
@@ -31,10 +31,10 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from vt_dynamics import contract
+from vt_dynamics.engine import DEFAULT_SUBSTEPS, MAX_SUBSTEPS, StreamingEngine
+from vt_dynamics.engine import INPUT_LOST, InputLimits, REJECTION_KINDS, RESYNC_KINDS
 from vt_dynamics.io.cdr import AccelTemplate, CdrError, decode_point_stamped
 from vt_dynamics.io.cdr import encode_acceleration_batch, encode_force_batch, WrenchTemplate
-from vt_dynamics.model.engine import DEFAULT_SUBSTEPS, MAX_SUBSTEPS, StreamingEngine
-from vt_dynamics.model.engine import INPUT_LOST, InputLimits, REJECTION_KINDS, RESYNC_KINDS
 from vt_dynamics.model.parameters import ParameterError
 from vt_dynamics.nodes.options import declare_options, Option
 from vt_dynamics.nodes.rate_diagnostics import InputRateDiagnostics, RATE_OPTIONS
@@ -42,7 +42,7 @@ from vt_dynamics.nodes.ros_parameters import declare_vehicle_parameters
 from vt_dynamics.nodes.ros_parameters import touches_vehicle_parameters
 from vt_dynamics.nodes.ros_parameters import vehicle_parameters_from_node
 from vt_dynamics.nodes.runner import run_node
-from vt_dynamics.nodes.streams import publish_until_sent, stream_qos, StreamReader
+from vt_dynamics.ros.streams import publish_until_sent, stream_qos, StreamReader
 
 INPUT_TOPIC = contract.IRREGULARITY_TOPIC
 OUTPUT_TOPICS = contract.FORCE_TOPICS
@@ -197,7 +197,7 @@ class DynamicsNode(Node):
         self._pending_since_s = None
         self._diagnostics_publisher = self.create_publisher(
             DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
-        # Taken in bulk with sequence numbers (nodes/streams.py): exact input loss counts.
+        # Taken in bulk with sequence numbers (ros/streams.py): exact input loss counts.
         self._input = StreamReader(self)
         self._input.add(PointStamped, INPUT_TOPIC, input_qos)
         self._service = None

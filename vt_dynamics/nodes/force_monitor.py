@@ -4,12 +4,13 @@ The force monitor: running RMS, Welch spectra, predictions and limits of the whe
 Topics, parameters, diagnostics keys and limits: ``doc/nodes/force_monitor.md`` (its reference
 part generated from this module). This module is the ROS adapter only: the per-axle statistics
 are :class:`vt_dynamics.analysis.axle_tracker.AxleTracker` (stamp checks, sliding and run RMS,
-Welch, peaks), the predictions :class:`vt_dynamics.model.prediction.PredictionCache` (sigma_Q
+Welch, peaks), the predictions
+:class:`vt_dynamics.nodes.monitor_prediction.PredictionCache` (sigma_Q
 and the best primary damping on a worker thread), the limits
 :mod:`vt_dynamics.analysis.limits`, the ride comfort of the carbody accelerations
 :mod:`vt_dynamics.nodes.monitor_comfort`.
 
-Input is taken in bulk as raw CDR (``nodes/streams.py``) and handed to numpy every
+Input is taken in bulk as raw CDR (``ros/streams.py``) and handed to numpy every
 ``PROCESS_PERIOD_S``; everything is computed on the stamps, never on receive times, so a replay
 at any rate gives the same statistics.
 """
@@ -30,10 +31,10 @@ from vt_dynamics.analysis.axle_tracker import AxleTracker, require_positive  # n
 from vt_dynamics.analysis.limits import GMTT0088_WHEEL_FORCE_LIMIT_N
 from vt_dynamics.contract import AXLES, BATCH_TOPIC, DIAGNOSTICS_TOPIC, FORCE_TOPICS
 from vt_dynamics.io.cdr import CdrError, decode_force_batch, decode_wrench_force_z
-from vt_dynamics.model.prediction import PredictionCache
 from vt_dynamics.nodes.model_follower import ModelFollower
 from vt_dynamics.nodes.monitor_comfort import RideComfort
 from vt_dynamics.nodes.monitor_outputs import MonitorOutputs
+from vt_dynamics.nodes.monitor_prediction import PredictionCache
 from vt_dynamics.nodes.monitor_status import MonitorStatus
 from vt_dynamics.nodes.monitor_track import TrackQualityInput
 from vt_dynamics.nodes.options import declare_options, Option
@@ -42,7 +43,7 @@ from vt_dynamics.nodes.ros_parameters import (declare_vehicle_parameters,
                                               touches_vehicle_parameters,
                                               vehicle_parameters_from_node)
 from vt_dynamics.nodes.runner import run_node
-from vt_dynamics.nodes.streams import (AUTO_RELIABILITY, reliability_option, stream_qos,
+from vt_dynamics.ros.streams import (AUTO_RELIABILITY, reliability_option, stream_qos,
                                        StreamReader)
 
 #: Suffix of the dynamics node's status that carries implied_speed_mps.
@@ -170,7 +171,7 @@ class ForceMonitor(Node):
         self.status = MonitorStatus(self)
         self._prediction = PredictionCache(self.params, value('speed_band_mps'))
 
-        # Raw CDR taken in bulk with sequence numbers (nodes/streams.py): exact loss counts.
+        # Raw CDR taken in bulk with sequence numbers (ros/streams.py): exact loss counts.
         self.forces = StreamReader(self)
         self.batch_input = value('input_topics') == 'batch'
         if self.batch_input:

@@ -46,7 +46,7 @@ from vt_dynamics.contract import IRREGULARITY_TOPIC, NANOSECONDS_PER_SECOND, TRA
 from vt_dynamics.model.profile_source import build_profile, build_schedule, relative_stamps_ns
 from vt_dynamics.nodes.options import declare_options, Option
 from vt_dynamics.nodes.runner import run_node
-from vt_dynamics.nodes.streams import publish_until_sent, stream_qos
+from vt_dynamics.ros.streams import publish_until_sent, stream_qos
 
 OUTPUT_TOPIC = IRREGULARITY_TOPIC
 #: Rate of the pacing timer [Hz]; each tick publishes all due samples.

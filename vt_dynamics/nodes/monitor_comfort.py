@@ -26,7 +26,7 @@ from vt_dynamics import contract
 from vt_dynamics.analysis.comfort import iso2631_comfort, sperling_ride_quality
 from vt_dynamics.analysis.live_comfort import ComfortWindow, predicted_comfort
 from vt_dynamics.io.cdr import CdrError, decode_acceleration_batch
-from vt_dynamics.nodes.streams import StreamReader
+from vt_dynamics.ros.streams import StreamReader
 
 #: Acceleration batch messages taken per pump at most.
 TAKE_BATCH = 1024

@@ -15,7 +15,7 @@ import numpy as np
 from vt_dynamics import contract
 from vt_dynamics.analysis.track_quality import TrackQualityEstimator
 from vt_dynamics.io.cdr import CdrError, decode_point_stamped
-from vt_dynamics.nodes.streams import StreamReader
+from vt_dynamics.ros.streams import StreamReader
 
 #: Irregularity samples taken per pump at most.
 TAKE_BATCH = 4096

@@ -30,7 +30,7 @@ import threading
 import time
 
 from vt_dynamics import contract
-from vt_dynamics.nodes.streams import StreamReader
+from vt_dynamics.ros.streams import StreamReader
 from vt_dynamics.ros.background import InProcessNode, message_class
 
 #: Keep-last depth per topic: 2 s of a 1 kHz force topic, far beyond one wait period.

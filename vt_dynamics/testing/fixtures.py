@@ -9,7 +9,7 @@ Load them with ``pytest_plugins = ['vt_dynamics.testing.fixtures']`` in a ``conf
 * ``ros_probe``: a :class:`~vt_dynamics.testing.probe.RosProbe` on that domain, closed after
   the test.
 * ``start_node``: ``start_node(executable, args=(), **kwargs)``
-  starts a :class:`~vt_dynamics.testing.node_process.NodeProcess` on that domain, logging to
+  starts a :class:`~vt_dynamics.ros.processes.NodeProcess` on that domain, logging to
   ``tmp_path/<executable>-<n>.log``; every node is stopped after the test and anything still
   running is killed at session end.
 

@@ -6,7 +6,7 @@ ROS domain, waits until the probe's publisher and subscriptions have matched, fe
 irregularity samples from the probe at a chosen pace (recording each send time), records the
 four force topics with their stamps and receive times, and stops everything on exit, also
 when the test fails. :meth:`HilRun.report` measures the run against the in-process
-:class:`~vt_dynamics.model.engine.StreamingEngine` fed the same samples one by one
+:class:`~vt_dynamics.engine.StreamingEngine` fed the same samples one by one
 (:func:`reference_run`): loss on the stamp grid, latency from the input sample an output
 depends on (the push after which its stamp first appears) to the output's reception, output
 period jitter, real-time factor, and CPU and RSS of every process.
@@ -37,14 +37,14 @@ import numpy as np
 from vt_dynamics import contract
 from vt_dynamics.analysis.measure import (LatencyStats, latest_status_values, period_jitter,
                                           real_time_factor)
-from vt_dynamics.model.engine import rate_to_period_ns
+from vt_dynamics.engine import rate_to_period_ns
 from vt_dynamics.ros.domain import isolated_ros_env, MATCH_SETTLE_S
 from vt_dynamics.ros.processes import NodeProcess
 # The pieces of a run, importable from here as before the split.
-from vt_dynamics.testing.hil_inputs import (BATCH_TOPIC, CHUNK_SAMPLES,  # noqa: F401
-                                            concatenate_profiles, DEFAULT_ORIGIN_NS,
-                                            DEFAULT_SPEED_MPS, default_vehicle, FORCE_TOPICS,
-                                            INPUT_TOPIC, limits_from_node_params,
+from vt_dynamics.testing.hil_inputs import (  # noqa: F401
+                                            BATCH_TOPIC, CHUNK_SAMPLES, concatenate_profiles,
+                                            DEFAULT_ORIGIN_NS, DEFAULT_SPEED_MPS, default_vehicle,
+                                            FORCE_TOPICS, INPUT_TOPIC, limits_from_node_params,
                                             ore_profile, Profile, reference_run, ReferenceRun)
 from vt_dynamics.testing.hil_meter import ProcessMeter, ProcessUsage, rss_slope  # noqa: F401
 from vt_dynamics.testing.hil_probe import ForceRecorder, HilProbe  # noqa: F401

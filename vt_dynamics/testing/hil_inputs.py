@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from vt_dynamics import contract
-from vt_dynamics.model.engine import DEFAULT_SUBSTEPS, InputLimits, StreamingEngine
+from vt_dynamics.engine import DEFAULT_SUBSTEPS, InputLimits, StreamingEngine
 from vt_dynamics.model.irregularity import SpeedSchedule, synthesise_ore_profile
 from vt_dynamics.model.parameters import VehicleTrackParameters
 

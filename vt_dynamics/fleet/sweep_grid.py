@@ -1,8 +1,11 @@
 """
-A parameter sweep (:mod:`vt_dynamics.model.sweep`) on a ``dask.distributed`` cluster, or here.
+A parameter sweep on a ``dask.distributed`` cluster, or here.
+
+The grid is :mod:`vt_dynamics.studies.parameter_sweep`.
 
 The curves of the sweep are grouped into tasks of about :data:`TASK_CASES` sigma_Q
-evaluations (a best-damping search counts :data:`~vt_dynamics.model.sweep.BEST_SEARCH_CASES`):
+evaluations (a best-damping search counts
+:data:`~vt_dynamics.studies.parameter_sweep.BEST_SEARCH_CASES`):
 a case costs 2-4 ms at 3000 integration points, so a task is some 0.1-0.5 s, where Dask's
 ~1 ms per task is lost in the noise, yet a sweep of thousands of cases still makes enough
 tasks to keep every worker busy to the end (at least :data:`TASKS_PER_WORKER` per worker when
@@ -15,7 +18,7 @@ cluster.
 import math
 import time
 
-from vt_dynamics.model.sweep import curve_rows, evaluate_curves
+from vt_dynamics.studies.parameter_sweep import curve_rows, evaluate_curves
 
 #: Target work of one task in sigma_Q evaluations at 3000 points (scaled by n_points).
 TASK_CASES = 100
@@ -68,7 +71,8 @@ def run_sweep(spec, client=None, progress=None):
     Returns
     -------
     tuple
-        (rows, tasks): the rows (dicts, :func:`vt_dynamics.model.sweep.curve_rows`) and the
+        (rows, tasks): the rows (dicts,
+        :func:`vt_dynamics.studies.parameter_sweep.curve_rows`) and the
         number of tasks the curves were grouped into.
 
     """

@@ -27,8 +27,8 @@ from scipy.signal import butter, sosfiltfilt
 
 from vt_dynamics.contract import NANOSECONDS_PER_SECOND
 
-from .irregularity import cosine_dip
-from .state_space import continuous_state_space
+from vt_dynamics.model.irregularity import cosine_dip
+from vt_dynamics.model.state_space import continuous_state_space
 
 #: Cut-off of the P2 low-pass [Hz] (the usual definition of P2: below 100 Hz).
 P2_CUTOFF_HZ = 100.0
@@ -149,7 +149,7 @@ def engine_dip_forces(params, profile, speed_mps, spacing_m=FINE_SPACING_M,
 
     """
     # Imported here: the engine module is the package's hub, this module one of its users.
-    from .engine import DEFAULT_SUBSTEPS, StreamingEngine
+    from vt_dynamics.engine import DEFAULT_SUBSTEPS, StreamingEngine
     engine = StreamingEngine(params, rate_hz=rate_hz,
                              substeps=DEFAULT_SUBSTEPS if substeps is None else substeps)
     chainage = spacing_m * np.arange(int(round(length_m / spacing_m)) + 1)

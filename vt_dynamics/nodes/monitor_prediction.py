@@ -16,7 +16,7 @@ import threading
 
 import numpy as np
 
-from .frequency import best_primary_damping, force_psd, sigma_q
+from vt_dynamics.model.frequency import best_primary_damping, force_psd, sigma_q
 
 #: The field the primary damping ratio sets (the only one the best damping does not depend on).
 PRIMARY_DAMPING_FIELD = 'primary_damping_bogie_ns_per_m'

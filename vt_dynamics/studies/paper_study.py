@@ -12,10 +12,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-from .frequency import DEFAULT_DAMPING_BOUNDS, DEFAULT_FREQUENCY_POINTS, sigma_q
-from .p2_report import p2_case
-from .parameters import VehicleTrackParameters
-from .sweep import Block, evaluate_curve, PRIMARY_RATIO_AXIS, SweepSpec
+from vt_dynamics.model.frequency import DEFAULT_DAMPING_BOUNDS, DEFAULT_FREQUENCY_POINTS, sigma_q
+from vt_dynamics.model.parameters import VehicleTrackParameters
+from vt_dynamics.studies.p2_report import p2_case
+from vt_dynamics.studies.parameter_sweep import (Block, evaluate_curve, PRIMARY_RATIO_AXIS,
+                                                 SweepSpec)
 
 #: The paper's primary damping grid of Figs. 2-6: 0.03 to 0.40 in steps of 0.01 (38 values).
 PAPER_DAMPING_GRID = np.round(np.arange(3, 41) * 0.01, 2)

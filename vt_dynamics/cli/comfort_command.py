@@ -35,7 +35,7 @@ def comfort_table(params, speed_mps, track):
     """Return rows (point, rms, a_wz, Wz, comfort) [m/s^2] of the predicted accelerations."""
     from vt_dynamics.analysis.comfort import (sperling_comfort, sperling_index_from_psd,
                                               weighted_rms_from_psd)
-    from vt_dynamics.model.carbody_response import (CARBODY_POINTS, carbody_acceleration_rms,
+    from vt_dynamics.model.carbody_response import (carbody_acceleration_rms, CARBODY_POINTS,
                                                     predicted_acceleration_spectrum)
     frequency_hz, psd = predicted_acceleration_spectrum(params, speed_mps, track)
     rms = carbody_acceleration_rms(params, speed_mps, track)

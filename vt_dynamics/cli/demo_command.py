@@ -26,8 +26,8 @@ import time
 import numpy as np
 
 from vt_dynamics import contract
+from vt_dynamics.analysis.run_report import atomic_write_bytes, write_force_report
 from vt_dynamics.cli.main import CliError
-from vt_dynamics.cli.report import atomic_write_bytes, write_force_report
 from vt_dynamics.ros.background import InProcessNode, reliable_qos
 
 DEFAULT_OUT_DIR = os.path.join('out', 'demo')
@@ -273,7 +273,7 @@ def run_demo(args):
     wall_start = time.monotonic()
     try:
         if args.view:
-            from vt_dynamics.cli.view import start_view
+            from vt_dynamics.cli.view_command import start_view
             view = start_view('127.0.0.1', args.view_port, '/', domain_id)
             view.start_pumping()
             print(f'Foxglove: open {view.url} in the Foxglove app (layout: '

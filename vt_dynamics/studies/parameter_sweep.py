@@ -9,9 +9,9 @@ form a *curve* sigma_Q(zeta_b), as in Figs. 2-6, evaluated in one
 :func:`~vt_dynamics.model.frequency.sigma_q_sweep` call; the best primary damping of the
 curve's axles (:func:`~vt_dynamics.model.frequency.best_primary_damping`) goes on each of its
 rows. A curve is the unit of work: it depends on nothing else, so any grouping of curves into
-tasks (in one process or on a cluster, :mod:`vt_dynamics.fleet.sweep`) gives the same numbers
+tasks (in one process or on a cluster, :mod:`vt_dynamics.fleet.sweep_grid`) gives the same numbers
 bit for bit. ``vt-dynamics study`` (Figs. 2-6) is one such sweep
-(:func:`vt_dynamics.model.study.paper_sweep_spec`, ``config/sweeps/paper_figures.yaml``).
+(:func:`vt_dynamics.studies.paper_study.paper_sweep_spec`, ``config/sweeps/paper_figures.yaml``).
 """
 
 from dataclasses import dataclass
@@ -20,13 +20,12 @@ import math
 import os
 
 import numpy as np
+from vt_dynamics.model.frequency import (best_primary_damping, DEFAULT_DAMPING_BOUNDS,
+                                         DEFAULT_FREQUENCY_POINTS, sigma_q_sweep)
+from vt_dynamics.model.ore import track_level
+from vt_dynamics.model.parameters import (DAMPING_RATIO_KEYS, field_metadata, field_names,
+                                          ParameterError, VehicleTrackParameters)
 import yaml
-
-from .frequency import (best_primary_damping, DEFAULT_DAMPING_BOUNDS, DEFAULT_FREQUENCY_POINTS,
-                        sigma_q_sweep)
-from .ore import track_level
-from .parameters import (DAMPING_RATIO_KEYS, field_metadata, field_names, ParameterError,
-                         VehicleTrackParameters)
 
 #: Axes that are not fields: the paper's full wheelbases [m] (twice the semi-wheelbase field).
 WHEELBASE_AXES = {'bogie_wheelbase_m': 'bogie_semi_wheelbase_m',

@@ -12,9 +12,10 @@ import numpy as np
 
 from vt_dynamics.contract import NANOSECONDS_PER_SECOND
 
-from .isolated_defect import (compare_p2, defect_case, defect_window, jenkins_p2_n,
-                              jenkins_track_per_wheel, JOINT_ALPHA_RAD, JOINT_HALF_LENGTH_M,
-                              P2_CUTOFF_HZ, p2_of, reference_forces)
+from vt_dynamics.studies.isolated_defect import (compare_p2, defect_case, defect_window,
+                                                 jenkins_p2_n, jenkins_track_per_wheel,
+                                                 JOINT_ALPHA_RAD, JOINT_HALF_LENGTH_M,
+                                                 P2_CUTOFF_HZ, p2_of, reference_forces)
 
 #: Speed of the P2 case [km/h] (the study's reference speed, the source's default).
 P2_SPEED_KMH = 250.0
@@ -56,7 +57,7 @@ class P2Case:
 
 def p2_case(params, substeps=None):
     """Compute the dipped joint at 250 km/h: engine (default and 1 substep), reference, Jenkins."""
-    from .engine import DEFAULT_SUBSTEPS  # the engine is the package's hub
+    from vt_dynamics.engine import DEFAULT_SUBSTEPS  # the engine is the package's hub
     substeps = DEFAULT_SUBSTEPS if substeps is None else int(substeps)
     speed = P2_SPEED_KMH / 3.6
     profile, kinks, label = defect_case('joint')

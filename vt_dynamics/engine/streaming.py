@@ -41,15 +41,12 @@ import numpy as np
 
 from vt_dynamics.contract import NANOSECONDS_PER_SECOND
 
-# The engine's parts, importable from here as before they had their own modules.
-from .engine_types import (engine_output, EngineOutput, INPUT_LOST)  # noqa: F401
-from .force_model import (ACCELERATION_POINTS, check_substeps,  # noqa: F401
-                          DEFAULT_BLOCK_STEPS, DEFAULT_SUBSTEPS, DiscreteForceModel,
-                          EngineError, MAX_SUBSTEPS, N_FORCE_OUTPUTS, rate_to_period_ns)
-from .input_checks import (classify_sample, InputLimits, REJECTION_KINDS,  # noqa: F401
-                           RESYNC_KINDS)
-from .profile_window import (ProfileWindow, SPLINE_LAG_SAMPLES,  # noqa: F401
-                             SPLINE_START_SAMPLES)
+from vt_dynamics.engine.force_model import (check_substeps, DEFAULT_BLOCK_STEPS, DEFAULT_SUBSTEPS,
+                                            DiscreteForceModel, rate_to_period_ns)
+from vt_dynamics.engine.input_checks import (classify_sample, InputLimits, REJECTION_KINDS,
+                                             RESYNC_KINDS)
+from vt_dynamics.engine.outputs import engine_output, INPUT_LOST
+from vt_dynamics.engine.profile_window import ProfileWindow, SPLINE_START_SAMPLES
 
 #: At most this many samples from the scan position are checked one by one with scalar code
 #: (the live path: one sample per message), where numpy's per-call overhead dominates; the

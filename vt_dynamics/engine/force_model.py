@@ -15,8 +15,8 @@ import numpy as np
 
 from vt_dynamics.contract import NANOSECONDS_PER_SECOND
 
-from .carbody_response import carbody_displacement_map, CARBODY_POINTS
-from .state_space import continuous_state_space, discretise_bilinear, StateSpace
+from vt_dynamics.model.carbody_response import carbody_displacement_map, CARBODY_POINTS
+from vt_dynamics.model.state_space import continuous_state_space, discretise_bilinear, StateSpace
 
 #: Output rows of the model: Delta Q_1..4 [N] first ...
 N_FORCE_OUTPUTS = 4

@@ -16,16 +16,14 @@ import numpy as np
 
 from vt_dynamics.cli.main import CliError
 from vt_dynamics.files import atomic_write
-from vt_dynamics.model.frequency import (best_primary_damping, DEFAULT_FREQUENCY_POINTS,
-                                         sigma_q)
+from vt_dynamics.model.frequency import best_primary_damping, DEFAULT_FREQUENCY_POINTS, sigma_q
 from vt_dynamics.model.modes import modal_analysis
 from vt_dynamics.model.ore import track_level
-from vt_dynamics.model.p2_report import p2_csv_rows
-from vt_dynamics.model.paper_comparison import (at_bound, comparison_markdown,
-                                                validation_markdown)
 from vt_dynamics.model.parameters import VehicleTrackParameters
-from vt_dynamics.model.study import (kmh_to_mps, PAPER_DAMPING_GRID, PAPER_VARIATIONS,
-                                     run_study, STUDIED_AXLE)
+from vt_dynamics.studies.p2_report import p2_csv_rows
+from vt_dynamics.studies.paper_comparison import at_bound, comparison_markdown, validation_markdown
+from vt_dynamics.studies.paper_study import (kmh_to_mps, PAPER_DAMPING_GRID, PAPER_VARIATIONS,
+                                             run_study, STUDIED_AXLE)
 
 #: Default output folder of ``study``.
 DEFAULT_STUDY_DIR = os.path.join('out', 'study')

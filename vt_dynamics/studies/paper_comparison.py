@@ -1,7 +1,7 @@
 """
 The paper's Section 4 against this model: every number the paper states, and the verdict.
 
-``vt-dynamics study`` runs the study (:func:`vt_dynamics.model.study.run_study`) and prints
+``vt-dynamics study`` runs the study (:func:`vt_dynamics.studies.paper_study.run_study`) and prints
 what :func:`comparison_markdown` makes of it; ``docs/validation.md`` is that output. The
 paper's values are tables here, not tuning targets: the model is never fitted to them.
 """
@@ -12,8 +12,8 @@ import numpy as np
 
 from vt_dynamics.model.frequency import DEFAULT_DAMPING_BOUNDS, sigma_q
 from vt_dynamics.model.ore import ore_band_variance, track_level
-from vt_dynamics.model.p2_report import p2_markdown
-from vt_dynamics.model.study import kmh_to_mps, STUDIED_AXLE
+from vt_dynamics.studies.p2_report import p2_markdown
+from vt_dynamics.studies.paper_study import kmh_to_mps, STUDIED_AXLE
 
 #: Every number Section 4 of the paper states.
 PAPER_FORCES_250_N = (1553.0, 1740.0, 1664.0, 1860.0)
@@ -275,7 +275,7 @@ def validation_markdown(result, command):
     Parameters
     ----------
     result : StudyResult
-        A full study (:func:`vt_dynamics.model.study.run_study`).
+        A full study (:func:`vt_dynamics.studies.paper_study.run_study`).
     command : str
         The command that wrote it, quoted in the header so anyone can rerun it.
 

@@ -4,8 +4,9 @@
 The grid comes from a sweep file (``config/sweeps/*.yaml``) and/or options; the cases run on a
 local cluster of worker processes (default), an existing scheduler (``--scheduler``) or in
 this process (``--serial``), with the same numbers bit for bit, and land in one table
-(Parquet or CSV, written atomically). See :mod:`vt_dynamics.model.sweep` for the grid and the
-columns, :mod:`vt_dynamics.fleet.sweep` for how cases become tasks.
+(Parquet or CSV, written atomically). See
+:mod:`vt_dynamics.studies.parameter_sweep` for the grid and the
+columns, :mod:`vt_dynamics.fleet.sweep_grid` for how cases become tasks.
 """
 
 import math
@@ -16,12 +17,12 @@ import time
 from vt_dynamics.cli.main import CliError
 from vt_dynamics.cli.offline_commands import Progress
 from vt_dynamics.fleet.cluster import dask_client, FleetError
-from vt_dynamics.fleet.sweep import eta_s, run_sweep
+from vt_dynamics.fleet.sweep_grid import eta_s, run_sweep
 from vt_dynamics.fleet.tables import default_table_path, FORMATS, parquet_available, write_table
 from vt_dynamics.model.frequency import DEFAULT_FREQUENCY_POINTS
 from vt_dynamics.model.parameters import VehicleTrackParameters
-from vt_dynamics.model.sweep import (Block, load_sweep_spec, parse_axles, parse_tracks,
-                                     parse_values, SweepError, SweepSpec)
+from vt_dynamics.studies.parameter_sweep import (Block, load_sweep_spec, parse_axles, parse_tracks,
+                                                 parse_values, SweepError, SweepSpec)
 
 #: Default table, without its suffix (.parquet with pyarrow, .csv without).
 DEFAULT_TABLE_STEM = 'out/sweep'

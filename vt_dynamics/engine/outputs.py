@@ -1,8 +1,8 @@
 """
 What the streaming engine gives back: its outputs (forces and accelerations) and loss kind.
 
-Split from :mod:`.engine` (kept under the module size limit); importable from there as before.
-The input limits and sample checks are :mod:`.input_checks`.
+The engine's results as one value type, for the node, ``process`` and the tests alike; the
+input limits and sample checks are :mod:`vt_dynamics.engine.input_checks`.
 """
 
 from dataclasses import dataclass, field
@@ -11,7 +11,7 @@ import numpy as np
 
 from vt_dynamics import contract
 
-from .force_model import ACCELERATION_POINTS, N_FORCE_OUTPUTS
+from vt_dynamics.engine.force_model import ACCELERATION_POINTS, N_FORCE_OUTPUTS
 
 #: Counted in samples, not events: input that never reached the engine (a transport loss
 #: reported by :meth:`StreamingEngine.mark_input_lost`); the next sample re-synchronises.

@@ -1,8 +1,8 @@
 """
 Input plausibility: the limits on irregularity samples and the verdict on one sample.
 
-Split out of :mod:`vt_dynamics.model.engine` (which re-exports every name, so imports from
-there keep working) to keep that module under the project's 500-line limit.
+What a sample must satisfy before the engine takes it (finite, plausible, in order), apart
+from how the engine then steps: the node counts the verdicts, and the bag readers reuse them.
 """
 
 from dataclasses import dataclass
@@ -10,7 +10,7 @@ import math
 
 from vt_dynamics.contract import NANOSECONDS_PER_SECOND
 
-from .force_model import EngineError
+from vt_dynamics.engine.force_model import EngineError
 
 #: Kinds of rejected samples, as counted and reported.
 REJECTION_KINDS = (
