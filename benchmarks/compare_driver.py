@@ -46,7 +46,10 @@ def measure_engine(bag):
     """CPU of the default offline engine path and of the live call per sample."""
     from vt_dynamics.io import processing
     from vt_dynamics.io.bags import read_irregularity
-    from vt_dynamics.model.engine import StreamingEngine
+    try:
+        from vt_dynamics.engine import StreamingEngine
+    except ImportError:  # a baseline from before the engine had its own folder
+        from vt_dynamics.model.engine import StreamingEngine
     from vt_dynamics.model.parameters import VehicleTrackParameters
     params = VehicleTrackParameters()
     stamps, chainage, z_up = read_irregularity(bag)
