@@ -97,6 +97,9 @@ def topic_constants():
         if not name.endswith(('_TOPIC', '_TOPICS')):
             continue
         topics = value if isinstance(value, tuple) else (value,)
+        if value == contract.STATE_TOPIC:  # private (~/): one topic per node name
+            topics = tuple(contract.state_topic(node) for node in (
+                contract.DYNAMICS_NODE_NAME, contract.MONITOR_NODE_NAME))
         found.append((name, tuple(contract.absolute(topic) for topic in topics)))
     return found
 

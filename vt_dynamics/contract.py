@@ -58,6 +58,24 @@ ACCELERATION_BATCH_TOPIC = 'carbody/acceleration/batch'
 #: The force monitor's ride comfort per point, measured over its window and predicted
 #: (``std_msgs/Float64MultiArray``, labelled: a_wz [m/s^2] and Sperling's Wz [-]).
 COMFORT_TOPIC = 'carbody/comfort'
+#: The vehicle speed the dynamics node implies from its input's stamps and chainages
+#: (``geometry_msgs/TwistStamped`` in :data:`VEHICLE_FRAME`, twist.linear.x [m/s] forward along
+#: the track), sent with every status period and latched (transient local, depth 1): what the
+#: force monitor predicts with.
+SPEED_TOPIC = 'vehicle/speed'
+#: A node's state and counters as numbers, in the node's private namespace (``~/state``:
+#: ``/<namespace>/<node>/state``; ``std_msgs/Float64MultiArray``, one row, ``layout.dim[0].label``
+#: the field names joined by :data:`STATE_LABEL_SEPARATOR`), sent with every status period and
+#: latched: what programs (the test kit, the demo, ``apply-advice``, the benchmarks) read. The
+#: dynamics node's fields are its input-stream status keys (``accepted``, ``published_steps``,
+#: ...), the force monitor's ``<status>/<key>`` (``stream/received``, ``axle_4/...``).
+#: ``/diagnostics`` says the same in words, for people and aggregators.
+STATE_TOPIC = '~/state'
+#: The default node names (each may be renamed with ``__node:=``).
+DYNAMICS_NODE_NAME = 'dynamics_node'
+MONITOR_NODE_NAME = 'force_monitor'
+#: Joins the field names of a state message's label.
+STATE_LABEL_SEPARATOR = '|'
 #: ROS diagnostics (root namespace by convention).
 DIAGNOSTICS_TOPIC = '/diagnostics'
 #: Parameter changes of every node (root namespace by ROS convention).
@@ -107,6 +125,8 @@ ACCELERATION_TYPE = 'geometry_msgs/msg/AccelStamped'
 ACCELERATION_BATCH_TYPE = 'trajectory_msgs/msg/JointTrajectory'
 COMFORT_TYPE = 'std_msgs/msg/Float64MultiArray'
 DIAGNOSTICS_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
+SPEED_TYPE = 'geometry_msgs/msg/TwistStamped'
+STATE_TYPE = 'std_msgs/msg/Float64MultiArray'
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
 
 #: Every topic of one vehicle (relative names) with its type: what a viewer shows.
@@ -119,7 +139,9 @@ VEHICLE_TOPICS = (
     + tuple((topic, PSD_BAND_TYPE) for topic in PSD_BAND_TOPICS + PREDICTED_PSD_BAND_TOPICS)
     + tuple((topic, ACCELERATION_TYPE) for topic in ACCELERATION_TOPICS)
     + ((ACCELERATION_BATCH_TOPIC, ACCELERATION_BATCH_TYPE), (COMFORT_TOPIC, COMFORT_TYPE))
-    + ((TRACK_QUALITY_TOPIC, TRACK_QUALITY_TYPE), (DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE)))
+    + ((TRACK_QUALITY_TOPIC, TRACK_QUALITY_TYPE), (SPEED_TOPIC, SPEED_TYPE))
+    + tuple((f'{name}/state', STATE_TYPE) for name in (DYNAMICS_NODE_NAME, MONITOR_NODE_NAME))
+    + ((DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE),))
 
 # --- Frame ids ----------------------------------------------------------------------------
 #: Frame of the irregularity samples (x along the track).
@@ -155,6 +177,18 @@ def ns_to_sec_nanosec(stamp_ns):
 OK, WARN, ERROR, STALE = 0, 1, 2, 3
 #: Suffix of the dynamics node's status name (``<node name>: input stream``).
 NODE_STATUS_SUFFIX = ': input stream'
+
+
+def state_topic(node_name, namespace='/'):
+    """
+    Return the fully qualified state topic (:data:`STATE_TOPIC`) of a node.
+
+    >>> state_topic('dynamics_node')
+    '/dynamics_node/state'
+    >>> state_topic('force_monitor', '/train_a')
+    '/train_a/force_monitor/state'
+    """
+    return absolute(f'{node_name}/{STATE_TOPIC[2:]}', namespace)
 
 
 def status_prefix(namespace, node_name):

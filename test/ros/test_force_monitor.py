@@ -252,3 +252,31 @@ def test_compact_and_predicted_spectra(start_node, ros_probe):
         frequency, predicted, edges_hz)[resolved], rtol=1e-9)
     assert predicted_rms.messages()[-1].wrench.force.z == pytest.approx(
         sigma_q(model, speed_mps)[3], rel=1e-9)
+
+
+def test_speed_from_the_typed_topic_and_no_diagnostics_subscription(start_node, ros_probe):
+    from geometry_msgs.msg import TwistStamped
+
+    from vt_dynamics import contract
+    from vt_dynamics.analysis.measure import latest_state, state_group
+    from vt_dynamics.ros.state_topic import LATCHED_QOS
+    monitor = start_node('force_monitor', params={'diagnostics_period_s': 0.2})
+    monitor.wait_for_log('ready', timeout_s=20)
+    state = ros_probe.collect(contract.state_topic(contract.MONITOR_NODE_NAME),
+                              Float64MultiArray, 10)
+    # Latched: published before the monitor's reader matched, it still arrives.
+    speed = ros_probe.publisher(contract.absolute(contract.SPEED_TOPIC), TwistStamped,
+                                LATCHED_QOS)
+    message = TwistStamped()
+    message.header.frame_id = contract.VEHICLE_FRAME
+    message.twist.linear.x = 61.25
+    speed.publish(message)
+    assert ros_probe.wait_until(lambda: state_group(latest_state(state.messages()), 'stream')
+                                .get('speed_mps') == 61.25, timeout_s=20), state.messages()[-1:]
+    subscribed = dict(ros_probe.node.get_subscriber_names_and_types_by_node(
+        contract.MONITOR_NODE_NAME, '/'))
+    assert contract.absolute(contract.SPEED_TOPIC) in subscribed
+    assert contract.DIAGNOSTICS_TOPIC not in subscribed, sorted(subscribed)
+    # The axle statuses carry the prediction at that speed, as numbers.
+    axle = state_group(latest_state(state.messages()), 'axle_4')
+    assert axle['speed_mps'] == 61.25 and axle['received'] == 0

@@ -45,8 +45,8 @@ def test_flow_controlled_chain_is_lossless_and_bit_exact(ros_probe, ros_env, tmp
     n_samples = read_irregularity(in_bag)[0].size
     assert f'/track/irregularity: {n_samples}' in run.replay_log
     assert int(run.node_values['input_received']) == n_samples, run.node_values
-    assert run.node_values['input_lost'] == '0', run.node_values
-    assert run.node_values['accepted'] == str(n_samples), run.node_values
+    assert run.node_values['input_lost'] == 0, run.node_values
+    assert run.node_values['accepted'] == n_samples, run.node_values
     assert run.record_lost == dict.fromkeys(FORCE_TOPICS, 0), run.record_log
     reference_stamps, reference_forces = read_forces(reference_bag)
     stamps, forces = read_forces(tmp_path / 'out')

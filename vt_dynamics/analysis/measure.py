@@ -8,6 +8,8 @@ from collections import namedtuple
 
 import numpy as np
 
+from vt_dynamics.contract import STATE_LABEL_SEPARATOR
+
 LossReport = namedtuple('LossReport', 'expected received missing duplicates off_grid missing_k')
 LossReport.__doc__ = """
 Loss on a stamp grid: ``missing`` grid points never seen (indices ``missing_k``), ``duplicates``
@@ -169,3 +171,60 @@ def latest_status_values(diagnostic_arrays, name):
             if status.name == name:
                 return {pair.key: pair.value for pair in status.values}
     return None
+
+
+def state_fields(values):
+    """
+    Return the numeric entries of a status's values as state fields (bools as 0/1).
+
+    What a node publishes on its state topic (:data:`vt_dynamics.contract.STATE_TOPIC`)
+    next to the same values in its diagnostics: strings stay in the diagnostics only.
+
+    >>> state_fields({'accepted': 3, 'synchronised': True, 'speed_source': 'parameter'})
+    {'accepted': 3.0, 'synchronised': 1.0}
+    """
+    return {key: float(value) for key, value in values.items()
+            if isinstance(value, (bool, int, float)) and not isinstance(value, str)}
+
+
+def state_values(message):
+    """
+    Return a state message (``std_msgs/Float64MultiArray``) as ``{field: value}``.
+
+    Counters come back as int, the other fields as float (NaN where unknown).
+
+    Raises
+    ------
+    ValueError
+        The message is not laid out as a state (a label per value).
+
+    """
+    labels = message.layout.dim[0].label.split(STATE_LABEL_SEPARATOR) if message.layout.dim \
+        else []
+    data = list(message.data)
+    if len(labels) != len(data):
+        raise ValueError(f'a state message has {len(data)} values and {len(labels)} labels')
+    return {label: int(value) if float(value).is_integer() else float(value)
+            for label, value in zip(labels, data)}
+
+
+def latest_state(messages):
+    """
+    Return the newest of state ``messages`` (in arrival order) as a dict, or None before one.
+
+    A consumer waits on this instead of parsing diagnostics strings, e.g.
+    ``latest_state(collector.messages())['published_steps']``.
+    """
+    return state_values(messages[-1]) if messages else None
+
+
+def state_group(state, group):
+    """
+    Return the fields of one status of a monitor state, e.g. of ``'axle_1'``.
+
+    >>> state_group({'axle_1/received': 5, 'stream/received': 20}, 'axle_1')
+    {'received': 5}
+    """
+    prefix = group + '/'
+    return {key[len(prefix):]: value for key, value in (state or {}).items()
+            if key.startswith(prefix)}

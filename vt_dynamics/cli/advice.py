@@ -3,7 +3,8 @@
 
 The force monitor advises, per speed band, the primary damping ratio zeta_b that minimises the
 rear-axle sigma_Q (``best_primary_damping_ratio`` in its axle statuses). This command waits for
-that advice on ``/diagnostics``, then sets it on the dynamics node through the node's
+that advice on the monitor's typed state topic (``~/state``), then
+sets it on the dynamics node through the node's
 ``set_parameters`` service (``primary_damping_ratio`` is a dynamic parameter: the node rebuilds
 its model without a jump in the forces). The monitor follows the node's model, so its
 prediction switches at once and the measured RMS approaches the new prediction over the next
@@ -15,6 +16,7 @@ import sys
 import time
 
 from vt_dynamics import contract
+from vt_dynamics.analysis.measure import state_group, state_values
 from vt_dynamics.cli.main import CliError
 
 #: The axle whose sigma_Q the advice minimises (nodes/monitor_prediction.py: ADVISED_AXLE).
@@ -25,8 +27,8 @@ def register(subparsers):
     """Add the ``apply-advice`` subcommand."""
     parser = subparsers.add_parser(
         'apply-advice', help="set the monitor's advised primary damping on the running node",
-        description="Wait for the force monitor's best_primary_damping_ratio on "
-                    f'{contract.DIAGNOSTICS_TOPIC} and set it as primary_damping_ratio on the '
+        description="Wait for the force monitor's best_primary_damping_ratio on its state "
+                    f'topic ({contract.STATE_TOPIC}) and set it as primary_damping_ratio on the '
                     'dynamics node (its set_parameters service).')
     parser.add_argument('--namespace', default='/', help="the vehicle's namespace (default /)")
     parser.add_argument('--node', default='dynamics_node', help='dynamics node name')
@@ -38,24 +40,19 @@ def register(subparsers):
     parser.set_defaults(func=run_apply_advice)
 
 
-def _advice(statuses, name):
-    values = statuses.get(name)
-    if values is None:
-        return None
-    try:
-        ratio = float(values.get('best_primary_damping_ratio', 'nan'))
-        speed_mps = float(values.get('speed_mps', 'nan'))
-    except ValueError:
-        return None
+def _advice(state):
+    values = state_group(state, f'axle_{ADVISED_AXLE}')
+    ratio = float(values.get('best_primary_damping_ratio', math.nan))
+    speed_mps = float(values.get('speed_mps', math.nan))
     return (ratio, speed_mps) if math.isfinite(ratio) and ratio > 0.0 else None
 
 
 def run_apply_advice(args):
     """Set the advised (or the given) primary damping ratio; returns the exit code."""
     import rclpy  # noqa: F401 - first: a missing ROS gives the one-line install hint
-    from diagnostic_msgs.msg import DiagnosticArray
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
+    from std_msgs.msg import Float64MultiArray
 
     from vt_dynamics.ros.background import InProcessNode
     from vt_dynamics.ros.launch_plan import normalise_namespace
@@ -66,27 +63,23 @@ def run_apply_advice(args):
         raise CliError(f'--ratio must be a positive damping ratio, got {args.ratio!r}')
     namespace = normalise_namespace(args.namespace)
     target = contract.absolute(args.node, namespace)
-    status_name = f'{contract.status_prefix(namespace, args.monitor)}: axle {ADVISED_AXLE}'
-    statuses = {}
+    state_topic = contract.state_topic(args.monitor, namespace)
+    state = {}
 
-    def on_diagnostics(message):
-        for status in message.status:
-            statuses[status.name] = {pair.key: pair.value for pair in status.values}
+    def on_state(message):
+        state.update(state_values(message))
 
     ros = InProcessNode(None, 'vt_dynamics_apply_advice', executor='multithreaded',
                         localhost=False)
     try:
-        ros.node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS_TOPIC,
-                                     on_diagnostics, 50)
+        ros.node.create_subscription(Float64MultiArray, state_topic, on_state, 10)
         client = ros.node.create_client(SetParameters, f'{target}/set_parameters')
         deadline = time.monotonic() + args.timeout
         if args.ratio is None:
-            if not ros.wait_until(lambda: _advice(statuses, status_name) is not None,
-                                  timeout_s=args.timeout):
-                raise CliError(f'no advice from {status_name!r} on '
-                               f'{contract.DIAGNOSTICS_TOPIC} within {args.timeout:g} s (is '
+            if not ros.wait_until(lambda: _advice(state) is not None, timeout_s=args.timeout):
+                raise CliError(f'no advice on {state_topic} within {args.timeout:g} s (is '
                                'the force monitor running, with a speed?)')
-            ratio, speed_mps = _advice(statuses, status_name)
+            ratio, speed_mps = _advice(state)
             source = f'advised by {args.monitor} at {speed_mps:.2f} m/s'
         else:
             ratio, source = args.ratio, 'given'

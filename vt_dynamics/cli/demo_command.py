@@ -26,6 +26,7 @@ import time
 import numpy as np
 
 from vt_dynamics import contract
+from vt_dynamics.analysis.measure import state_group, state_values
 from vt_dynamics.analysis.run_report import atomic_write_bytes, write_force_report
 from vt_dynamics.cli.main import CliError
 from vt_dynamics.ros.background import InProcessNode, reliable_qos
@@ -101,11 +102,13 @@ class DemoListener(InProcessNode):
         self.last_receive_ns = None
         self.rms = {}
         self.statuses = {}
+        self.monitor_state = {}
         super().__init__(domain_id, 'vt_demo', executor='events', localhost=False)
 
     def create_entities(self, node):
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import WrenchStamped
+        from std_msgs.msg import Float64MultiArray
         self._force_subscriptions = [
             node.create_subscription(WrenchStamped, topic, self._force_callback(index),
                                      reliable_qos(10000))
@@ -113,8 +116,13 @@ class DemoListener(InProcessNode):
         for index, topic in enumerate(contract.RMS_TOPICS):
             node.create_subscription(WrenchStamped, contract.absolute(topic),
                                      self._rms_callback(index + 1), 10)
+        # The table shows the statuses in words (diagnostics are for people); what the run
+        # waits on is on the monitor's typed state topic.
         node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS_TOPIC,
                                  self._on_diagnostics, 50)
+        node.create_subscription(Float64MultiArray,
+                                 contract.state_topic(contract.MONITOR_NODE_NAME),
+                                 self._on_monitor_state, reliable_qos(1))
 
     def _force_callback(self, index):
         records = self.forces[index]
@@ -139,6 +147,9 @@ class DemoListener(InProcessNode):
                                           else int(status.level), status.message,
                                           {pair.key: pair.value for pair in status.values})
 
+    def _on_monitor_state(self, message):
+        self.monitor_state = state_values(message)
+
     def connected(self):
         """
         Tell whether the listener and the monitor have matched every force topic's writer.
@@ -150,9 +161,9 @@ class DemoListener(InProcessNode):
         if not all(subscription.get_publisher_count() >= 1
                    for subscription in self._force_subscriptions):
             return False
-        stream = self.status('stream')
-        return stream is not None and stream[2].get(contract.MATCHED_TOPICS, '0') != '0' \
-            and stream[2].get(contract.MATCHED_TOPICS) == stream[2].get(contract.SUBSCRIBED_TOPICS)
+        stream = state_group(self.monitor_state, 'stream')
+        return stream.get(contract.MATCHED_TOPICS, 0) > 0 \
+            and stream.get(contract.MATCHED_TOPICS) == stream.get(contract.SUBSCRIBED_TOPICS)
 
     def status(self, suffix):
         """Return (level, message, values) of the latest status named ``'*: suffix'``, or None."""

@@ -31,6 +31,7 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from vt_dynamics import contract
+from vt_dynamics.analysis.measure import state_fields
 from vt_dynamics.engine import DEFAULT_SUBSTEPS, MAX_SUBSTEPS, StreamingEngine
 from vt_dynamics.engine import INPUT_LOST, InputLimits, REJECTION_KINDS, RESYNC_KINDS
 from vt_dynamics.io.cdr import AccelTemplate, CdrError, decode_point_stamped
@@ -42,6 +43,7 @@ from vt_dynamics.nodes.ros_parameters import declare_vehicle_parameters
 from vt_dynamics.nodes.ros_parameters import touches_vehicle_parameters
 from vt_dynamics.nodes.ros_parameters import vehicle_parameters_from_node
 from vt_dynamics.nodes.runner import run_node
+from vt_dynamics.ros.state_topic import StatePublisher
 from vt_dynamics.ros.streams import publish_until_sent, stream_qos, StreamReader
 
 INPUT_TOPIC = contract.IRREGULARITY_TOPIC
@@ -197,6 +199,8 @@ class DynamicsNode(Node):
         self._pending_since_s = None
         self._diagnostics_publisher = self.create_publisher(
             DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        self._state = StatePublisher(self, contract.STATE_TOPIC, speed=True)
+        self._state_fields = {}
         # Taken in bulk with sequence numbers (ros/streams.py): exact input loss counts.
         self._input = StreamReader(self)
         self._input.add(PointStamped, INPUT_TOPIC, input_qos)
@@ -522,6 +526,7 @@ class DynamicsNode(Node):
         values[contract.STATE_FAULTS] = self.state_faults
         values[contract.CONTACT_LOSS_SAMPLES] = self.contact_loss_samples
         status.values = [KeyValue(key=key, value=str(value)) for key, value in values.items()]
+        self._state_fields = state_fields(values)
         return status
 
     def destroy_node(self):
@@ -534,6 +539,8 @@ class DynamicsNode(Node):
         array.header.stamp = self.get_clock().now().to_msg()
         array.status = [self.diagnostic_status(), *self.rates.statuses('vt_dynamics')]
         self._diagnostics_publisher.publish(array)
+        # The same numbers for programs, on typed topics (the monitor's speed among them).
+        self._state.publish(self._state_fields, self.engine.implied_speed_mps)
 
 
 def main(args=None):

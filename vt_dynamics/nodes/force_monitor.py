@@ -20,7 +20,7 @@ import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import TwistStamped, WrenchStamped
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -29,6 +29,7 @@ from trajectory_msgs.msg import JointTrajectory
 from vt_dynamics import contract
 from vt_dynamics.analysis.axle_tracker import AxleTracker, require_positive  # noqa: F401
 from vt_dynamics.analysis.limits import GMTT0088_WHEEL_FORCE_LIMIT_N
+from vt_dynamics.analysis.measure import state_fields
 from vt_dynamics.contract import AXLES, BATCH_TOPIC, DIAGNOSTICS_TOPIC, FORCE_TOPICS
 from vt_dynamics.io.cdr import CdrError, decode_force_batch, decode_wrench_force_z
 from vt_dynamics.nodes.model_follower import ModelFollower
@@ -43,11 +44,11 @@ from vt_dynamics.nodes.ros_parameters import (declare_vehicle_parameters,
                                               touches_vehicle_parameters,
                                               vehicle_parameters_from_node)
 from vt_dynamics.nodes.runner import run_node
+from vt_dynamics.ros.state_topic import LATCHED_QOS, StatePublisher
 from vt_dynamics.ros.streams import (AUTO_RELIABILITY, reliability_option, stream_qos,
-                                       StreamReader)
+                                     StreamReader)
 
 #: Suffix of the dynamics node's status that carries implied_speed_mps.
-INPUT_STREAM_SUFFIX = contract.NODE_STATUS_SUFFIX
 #: Period of the timer that hands the accumulated messages to numpy [s].
 PROCESS_PERIOD_S = 0.05
 #: Period of the check that the subscriptions match the publishers' reliability [s].
@@ -64,7 +65,7 @@ PARAMETERS = {
     'spectrum_segment_s': Option(2.0, 'Welch segment [s]; bin spacing 1/segment [Hz]', unit='s'),
     'speed_mps': Option(
         -1.0, 'speed for the prediction [m/s]; <= 0: implied_speed_mps of the '
-        f'dynamics node from {DIAGNOSTICS_TOPIC}', unit='m/s', read_only=False),
+        f'dynamics node from {contract.SPEED_TOPIC}', unit='m/s', read_only=False),
     'track': Option('low', "ORE track level of the prediction: 'low' or 'high'", read_only=False),
     'wavelength_min_m': Option(
         3.0, 'shortest irregularity wavelength of the prediction [m] '
@@ -165,8 +166,8 @@ class ForceMonitor(Node):
         self._pending = [[] for _ in AXLES]
         self.last_receive_s = None
         self._last_received = [0] * len(AXLES)
-        self._diagnostic_speed_mps = math.nan
-        self._diagnostic_speed_name = ''
+        # The dynamics node's implied speed (its typed speed topic), NaN until one arrives.
+        self._topic_speed_mps = math.nan
 
         self.status = MonitorStatus(self)
         self._prediction = PredictionCache(self.params, value('speed_band_mps'))
@@ -189,7 +190,8 @@ class ForceMonitor(Node):
                       if value('track_quality') else None)
         self.comfort = (RideComfort(self, force_qos, adaptive) if value('ride_comfort')
                         else None)
-        self.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, 50)
+        self.create_subscription(TwistStamped, contract.SPEED_TOPIC, self._on_speed, LATCHED_QOS)
+        self._state = StatePublisher(self, contract.STATE_TOPIC)
         self.outputs = MonitorOutputs(self)
         self._diagnostics_publisher = self.create_publisher(
             DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
@@ -340,21 +342,10 @@ class ForceMonitor(Node):
         """Force messages for axle ``index`` (0-based) never received (sequence numbers)."""
         return self.loss_of(index).lost
 
-    def _on_diagnostics(self, message):
-        for status in message.status:
-            # Only this vehicle's dynamics node: every vehicle shares the root /diagnostics.
-            if not status.name.endswith(INPUT_STREAM_SUFFIX) or contract.status_namespace(
-                    status.name) != self.get_namespace():
-                continue
-            for pair in status.values:
-                if pair.key == contract.IMPLIED_SPEED:
-                    try:
-                        speed = float(pair.value)
-                    except ValueError:
-                        continue
-                    if math.isfinite(speed) and speed > 0.0:
-                        self._diagnostic_speed_mps = speed
-                        self._diagnostic_speed_name = status.name[:-len(INPUT_STREAM_SUFFIX)]
+    def _on_speed(self, message):
+        speed = message.twist.linear.x
+        if math.isfinite(speed) and speed > 0.0:
+            self._topic_speed_mps = speed
 
     def _drain(self):
         received_any = False
@@ -384,8 +375,8 @@ class ForceMonitor(Node):
         configured = self.value('speed_mps')
         if configured > 0.0:
             return float(configured), 'parameter speed_mps'
-        if math.isfinite(self._diagnostic_speed_mps):
-            return self._diagnostic_speed_mps, f'{self._diagnostic_speed_name} diagnostics'
+        if math.isfinite(self._topic_speed_mps):
+            return self._topic_speed_mps, f'{self.resolve_topic_name(contract.SPEED_TOPIC)} topic'
         return math.nan, 'none yet'
 
     @property
@@ -429,6 +420,14 @@ class ForceMonitor(Node):
             array.status.append(self.comfort.status(self.status.prefix, speed_mps))
         array.status.extend(self.rates.statuses('vt_dynamics'))
         self._diagnostics_publisher.publish(array)
+        self._publish_state()
+
+    def _publish_state(self):
+        groups = dict(self.status.state_values)
+        if self.comfort is not None and hasattr(self.comfort, 'state_values'):
+            groups['ride_comfort'] = self.comfort.state_values
+        self._state.publish({f'{group}/{key}': value for group, values in groups.items()
+                             for key, value in state_fields(values).items()})
 
     def destroy_node(self):
         """Stop the prediction worker (without waiting for a running job), then the node."""

@@ -185,6 +185,8 @@ class RideComfort:
                   'window_restarts': self.window.restarts,
                   'weighting': 'Wb (EN 12299 / ISO 2631-4 vertical), Welch PSD over the window',
                   'predicted_at_speed_mps': predicted_speed}
+        # The numbers (before the text formatting below) for the monitor's state topic.
+        self.state_values = dict(values)
         for index, point in enumerate(contract.CARBODY_POINTS):
             if live is not None:
                 a_wz, wz = float(live.a_wz_mps2[index]), float(live.wz[index])

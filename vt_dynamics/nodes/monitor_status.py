@@ -35,6 +35,8 @@ class MonitorStatus:
         self.prefix = contract.status_prefix(monitor.get_namespace(), monitor.get_name())
         # (time, received, gaps, lost, restarts, input_lost) at the previous stream status.
         self._last_report = (time.monotonic(), 0, 0, 0, 0, 0)
+        #: The values of the latest status of each kind, by group (``axle_1``, ``stream``).
+        self.state_values = {}
 
     def limits(self):
         """Return the (total, dynamic, rms) limits of the monitor's parameters."""
@@ -174,6 +176,7 @@ class MonitorStatus:
             contract.MATCHED_TOPICS: matched_topics,
             # How many force topics this monitor subscribes (1 in batch mode, else 4).
             contract.SUBSCRIBED_TOPICS: n_topics,
+            'batch_input': m.batch_input,
         }
         if m.track is not None:
             latest = m.track.latest
@@ -196,6 +199,8 @@ class MonitorStatus:
         """Return a status named ``<prefix>: <suffix>`` with ``values`` formatted."""
         status = DiagnosticStatus(level=bytes([level]), name=self.prefix + f': {suffix}',
                                   hardware_id='vt_dynamics', message=message)
+        # The same numbers for programs: the monitor's state topic (``axle_1/received``, ...).
+        self.state_values[suffix.replace(' ', '_')] = values
         status.values = [KeyValue(key=key, value=format_value(value))
                          for key, value in values.items()]
         return status

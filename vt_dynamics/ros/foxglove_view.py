@@ -30,8 +30,8 @@ import threading
 import time
 
 from vt_dynamics import contract
-from vt_dynamics.ros.streams import StreamReader
 from vt_dynamics.ros.background import InProcessNode, message_class
+from vt_dynamics.ros.streams import StreamReader
 
 #: Keep-last depth per topic: 2 s of a 1 kHz force topic, far beyond one wait period.
 DEPTH = 2000

@@ -4,7 +4,7 @@ The bag chain, run for real: ``replay`` -> ``dynamics_node`` -> ``record`` over 
 Used by the lossless / lossy tests and by ``benchmarks/bench_lossless.py``: one bag is
 replayed (timed or flow-controlled) into a dynamics node whose forces are recorded, and the
 run is summarised with every component's own counts (the replay's and record's summary
-lines, the node's last diagnostics) next to what is in the recorded bag.
+lines, the node's and the monitor's last state topics) next to what is in the recorded bag.
 """
 
 from dataclasses import dataclass, field
@@ -13,13 +13,12 @@ import re
 import time
 
 from vt_dynamics import contract
-from vt_dynamics.analysis.measure import latest_status_values
+from vt_dynamics.analysis.measure import latest_state, state_group
 from vt_dynamics.ros.processes import NodeProcess
 import yaml
 
 #: Topics the chain records (the defaults of ``vt-dynamics record`` less /diagnostics).
 FORCE_TOPICS = contract.BAG_FORCE_TOPICS
-NODE_STATUS = 'dynamics_node' + contract.NODE_STATUS_SUFFIX
 
 
 @dataclass
@@ -32,7 +31,7 @@ class ChainRun:
     replay_wall_s: float
     reached_rate: float
     #: From the replay's first publish to every force recorded (or every sample accepted),
-    #: observed through 0.5 s diagnostics and flushes: ``bag span / chain_wall_s`` is a
+    #: observed through 0.5 s state messages and flushes: ``bag span / chain_wall_s`` is a
     #: lower bound of the rate the chain sustained.
     chain_wall_s: float = float('nan')
     record_lost: dict = field(default_factory=dict)
@@ -72,7 +71,7 @@ def run_chain(probe, ros_env, bag, out_bag, rate, flow_control, log_dir, node_pa
     Parameters
     ----------
     probe : RosProbe
-        On the domain of ``ros_env``; collects /diagnostics.
+        On the domain of ``ros_env``; follows the node's and the monitor's state topics.
     ros_env : dict
         Environment of the child processes (:func:`isolated_ros_env`).
     bag, out_bag : pathlib.Path
@@ -114,7 +113,16 @@ def run_chain(probe, ros_env, bag, out_bag, rate, flow_control, log_dir, node_pa
     if history_options:
         params.update(input_history=history, output_history=history)
     params.update(node_params or {})
-    diagnostics = probe.collect(contract.DIAGNOSTICS_TOPIC, contract.DIAGNOSTICS_TYPE)
+    node_state = probe.collect(contract.state_topic(contract.DYNAMICS_NODE_NAME),
+                               contract.STATE_TYPE)
+    monitor_state = probe.collect(contract.state_topic(contract.MONITOR_NODE_NAME),
+                                  contract.STATE_TYPE)
+
+    def node_now():
+        return latest_state(node_state.messages()) or {}
+
+    def monitor_now(group):
+        return state_group(latest_state(monitor_state.messages()), group)
     processes = []
 
     def start(name, *args, params=None):
@@ -141,9 +149,9 @@ def run_chain(probe, ros_env, bag, out_bag, rate, flow_control, log_dir, node_pa
         # The node's writers must have matched the recorder before the replay starts.
         matched_key = ('output_subscribers' if tuple(topics) == tuple(FORCE_TOPICS)
                        else 'acceleration_subscribers')
-        if record and not probe.wait_until(lambda: int((latest_status_values(
-                diagnostics.messages(), NODE_STATUS) or {}).get(matched_key, 0))
-                >= 1 and set(topics) <= set(_recorded_counts(out_bag)), timeout_s=60.0):
+        if record and not probe.wait_until(
+                lambda: node_now().get(matched_key, 0) >= 1
+                and set(topics) <= set(_recorded_counts(out_bag)), timeout_s=60.0):
             raise TimeoutError('recorder did not match the dynamics node: '
                                + recorder.log_text()[-500:])
         replay_args = ['replay', str(bag), '--rate', repr(float(rate)),
@@ -154,13 +162,13 @@ def run_chain(probe, ros_env, bag, out_bag, rate, flow_control, log_dir, node_pa
         n_input = _recorded_counts(Path(bag)).get(contract.BAG_IRREGULARITY_TOPIC)
 
         def settled():
-            values = latest_status_values(diagnostics.messages(), NODE_STATUS) or {}
-            steps = int(values.get(contract.PUBLISHED_STEPS, -1))
+            values = node_now()
+            steps = values.get(contract.PUBLISHED_STEPS, -1)
             if n_input is None:
                 return False
-            done = int(values.get(contract.INPUT_RECEIVED, values.get(contract.ACCEPTED, -1))) \
-                + int(values.get(contract.INPUT_LOST, 0)) \
-                + int(values.get(contract.INPUT_MISSED_AT_START, 0)) >= n_input
+            done = values.get(contract.INPUT_RECEIVED, values.get(contract.ACCEPTED, -1)) \
+                + values.get(contract.INPUT_LOST, 0) \
+                + values.get(contract.INPUT_MISSED_AT_START, 0) >= n_input
             if not record:
                 return done and steps > 0 and monitor_settled(steps)
             # ... and every force it published recorded.
@@ -172,21 +180,18 @@ def run_chain(probe, ros_env, bag, out_bag, rate, flow_control, log_dir, node_pa
         def monitor_settled(steps):
             if monitor_params is None:
                 return True
-            comfort = latest_status_values(diagnostics.messages(), 'force_monitor'
-                                           + contract.COMFORT_STATUS_SUFFIX)
-            if comfort is not None and comfort.get(contract.ACCELERATIONS_LOST) == '0' \
-                    and int(comfort.get(contract.ACCELERATIONS_RECEIVED, -1)) < steps:
+            comfort = monitor_now('ride_comfort')
+            if comfort and comfort.get(contract.ACCELERATIONS_LOST) == 0 \
+                    and comfort.get(contract.ACCELERATIONS_RECEIVED, -1) < steps:
                 return False  # its ride comfort has not taken every acceleration step yet
-            stream = latest_status_values(diagnostics.messages(), 'force_monitor: stream') or {}
-            if 'batch' in stream.get('input_topics', ''):
-                node = latest_status_values(diagnostics.messages(), NODE_STATUS) or {}
-                taken = int(stream.get('input_messages', -1))
-                return taken + int(stream.get(contract.INPUT_LOST, 0)) == int(
-                    node.get(contract.BATCH_MESSAGES, -2))
-            axles = [latest_status_values(diagnostics.messages(), f'force_monitor: axle {axle}')
-                     or {} for axle in range(1, 5)]
-            return all(int(values.get(contract.RECEIVED, -1))
-                       + int(values.get(contract.INPUT_LOST, 0)) == steps for values in axles)
+            stream = monitor_now('stream')
+            if stream.get('batch_input'):
+                taken = stream.get('input_messages', -1)
+                return taken + stream.get(contract.INPUT_LOST, 0) == node_now().get(
+                    contract.BATCH_MESSAGES, -2)
+            axles = [monitor_now(f'axle_{axle}') for axle in contract.AXLES]
+            return all(values.get(contract.RECEIVED, -1)
+                       + values.get(contract.INPUT_LOST, 0) == steps for values in axles)
 
         started = time.monotonic()
         replay = start('vt-dynamics', *replay_args)
@@ -214,7 +219,7 @@ def run_chain(probe, ros_env, bag, out_bag, rate, flow_control, log_dir, node_pa
         time.sleep(1.0)
         if recorder is not None and recorder.stop(timeout_s=30.0) != 0:
             raise RuntimeError('record failed: ' + recorder.log_text()[-500:])
-        node_values = latest_status_values(diagnostics.messages(), NODE_STATUS) or {}
+        node_values = node_now()
         reached = re.search(r'([0-9.]+)x real time reached', replay.log_text())
         run = ChainRun(replay_log=replay.log_text(),
                        record_log=recorder.log_text() if recorder is not None else '',
@@ -226,10 +231,8 @@ def run_chain(probe, ros_env, bag, out_bag, rate, flow_control, log_dir, node_pa
         run.chain_wall_s = chain_wall_s
         run.published_steps = int(node_values.get(contract.PUBLISHED_STEPS, 0))
         if monitor_params is not None:
-            run.monitor_values = [latest_status_values(
-                diagnostics.messages(), f'force_monitor: axle {axle}') for axle in range(1, 5)]
-            run.monitor_stream = latest_status_values(diagnostics.messages(),
-                                                      'force_monitor: stream')
+            run.monitor_values = [monitor_now(f'axle_{axle}') for axle in contract.AXLES]
+            run.monitor_stream = monitor_now('stream')
         return run
     finally:
         for process in processes:

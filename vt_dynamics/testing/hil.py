@@ -35,8 +35,8 @@ import time
 import numpy as np
 
 from vt_dynamics import contract
-from vt_dynamics.analysis.measure import (LatencyStats, latest_status_values, period_jitter,
-                                          real_time_factor)
+from vt_dynamics.analysis.measure import (LatencyStats, latest_state, period_jitter,
+                                          real_time_factor, state_group)
 from vt_dynamics.engine import rate_to_period_ns
 from vt_dynamics.ros.domain import isolated_ros_env, MATCH_SETTLE_S
 from vt_dynamics.ros.processes import NodeProcess
@@ -125,10 +125,9 @@ class HilRun:
             self.start_dynamics_node()
             if self.with_monitor:
                 self._start_node('force_monitor', self.monitor_params)
-            # The monitor's diagnostics say when its subscriptions have matched (see
-            # wait_matched), so a run with the monitor always listens to them.
-            self.probe = HilProbe(self.domain_id,
-                                  diagnostics=self.with_diagnostics or self.with_monitor)
+            # The monitor's state topic says when its subscriptions have matched (see
+            # wait_matched); the probe always follows it.
+            self.probe = HilProbe(self.domain_id, diagnostics=self.with_diagnostics)
             self.recorders = self.probe.recorders
             self.diagnostics = self.probe.diagnostics
             self._publisher = self.probe.publisher
@@ -201,9 +200,9 @@ class HilRun:
             time.sleep(MATCH_SETTLE_S)
 
     def _monitor_matched(self):
-        values = latest_status_values(self.diagnostics.messages(), 'force_monitor: stream')
-        return values is not None and values.get(contract.MATCHED_TOPICS, '0') != '0' \
-            and values.get(contract.MATCHED_TOPICS) == values.get(contract.SUBSCRIBED_TOPICS)
+        stream = state_group(latest_state(self.probe.monitor_state.messages()), 'stream')
+        return stream.get(contract.MATCHED_TOPICS, 0) > 0 \
+            and stream.get(contract.MATCHED_TOPICS) == stream.get(contract.SUBSCRIBED_TOPICS)
 
     def handshake(self, timeout_s=None):
         """

@@ -86,3 +86,9 @@ class HilProbe(InProcessNode):
             self.diagnostics.subscription = node.create_subscription(
                 message_class(contract.DIAGNOSTICS_TYPE), contract.DIAGNOSTICS_TOPIC,
                 self.diagnostics._on_message, reliable_qos(100))
+        # The monitor's state topic: when its subscriptions have matched (the kit waits on it).
+        topic = contract.state_topic(contract.MONITOR_NODE_NAME)
+        self.monitor_state = Collector(topic)
+        self.monitor_state.subscription = node.create_subscription(
+            message_class(contract.STATE_TYPE), topic,
+            self.monitor_state._on_message, reliable_qos(10))
