@@ -10,6 +10,8 @@ Arguments (``name:=value``):
 - ``params_file`` (default none): a parameter file for all three nodes, keyed ``/**`` or
   ``/**/<node name>`` (it then matches in any namespace), applied after each node's
   ``config/<node>.yaml`` from the package's share directory.
+- ``lossless`` (default false): the lossless chain, every data stream KEEP_ALL and reliable
+  (``config/lossless.yaml``, keyed ``/**``), so a slow reader holds its writer back.
 
 The plan (which node gets which files and parameters) is
 :func:`vt_dynamics.ros.launch_plan.chain_plan`,
@@ -25,7 +27,7 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from vt_dynamics.ros.launch_plan import chain_plan
+from vt_dynamics.ros.launch_plan import chain_plan, LOSSLESS_PARAMS
 
 PACKAGE = 'vt_dynamics'
 
@@ -36,8 +38,11 @@ def _nodes(context):
     use_sim_time = LaunchConfiguration('use_sim_time').perform(context).lower() in (
         'true', '1', 'yes')
     params_file = LaunchConfiguration('params_file').perform(context)
-    plan = chain_plan(namespace, use_sim_time, [params_file] if params_file else [],
-                      os.path.join(get_package_share_directory(PACKAGE), 'config'))
+    config_dir = os.path.join(get_package_share_directory(PACKAGE), 'config')
+    files = [params_file] if params_file else []
+    if LaunchConfiguration('lossless').perform(context).lower() in ('true', '1', 'yes'):
+        files.insert(0, os.path.join(config_dir, LOSSLESS_PARAMS))
+    plan = chain_plan(namespace, use_sim_time, files, config_dir)
     return [Node(package=PACKAGE, executable=node.executable, name=node.executable,
                  namespace=node.namespace, output='screen',
                  parameters=[str(path) for path in node.params_files] + [node.params])
@@ -53,5 +58,7 @@ def generate_launch_description():
                               description='run on /clock (vt-dynamics replay --clock)'),
         DeclareLaunchArgument('params_file', default_value='',
                               description='parameter file for all nodes (keyed /**)'),
+        DeclareLaunchArgument('lossless', default_value='false',
+                              description='every data stream KEEP_ALL (config/lossless.yaml)'),
         OpaqueFunction(function=_nodes),
     ])

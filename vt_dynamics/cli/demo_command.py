@@ -60,6 +60,9 @@ def register(subparsers):
                         help="after S simulated seconds, set the monitor's advised primary "
                              'damping on the running node (vt-dynamics apply-advice) and '
                              'watch the prediction and the RMS follow')
+    parser.add_argument('--lossless', action='store_true',
+                        help='the lossless chain: every data stream KEEP_ALL and reliable '
+                             '(config/lossless.yaml for every node)')
     parser.add_argument('--view', action='store_true',
                         help='also serve the topics to the Foxglove app (ws://127.0.0.1:PORT, '
                              'the [viewer] extra; see vt-dynamics view)')
@@ -257,6 +260,7 @@ def run_demo(args):
         import foxglove  # noqa: F401 - a missing [viewer] extra stops before any process
     domain_id, origin = _domain_id()
     from vt_dynamics.ros.domain import isolated_ros_env, use_localhost_discovery
+    from vt_dynamics.ros.launch_plan import config_file, LOSSLESS_PARAMS
     from vt_dynamics.ros.processes import NodeProcess
     use_localhost_discovery()
     env = isolated_ros_env(domain_id)
@@ -269,10 +273,15 @@ def run_demo(args):
         return os.path.join(out_dir, 'logs', f'{name}.log')
     # The speed is known here, so the monitor's prediction starts with the monitor instead
     # of waiting for the dynamics node's diagnostics.
+    # --lossless: the one parameters file of the lossless chain, for every node.
+    params_file = config_file(LOSSLESS_PARAMS) if args.lossless else None
     monitor = NodeProcess('force_monitor', env=env, log_path=log('force_monitor'),
+                          params_file=params_file,
                           params={'track': args.track, 'speed_mps': speed_mps})
-    dynamics = NodeProcess('dynamics_node', env=env, log_path=log('dynamics_node'))
+    dynamics = NodeProcess('dynamics_node', env=env, log_path=log('dynamics_node'),
+                           params_file=params_file)
     source = NodeProcess('irregularity_source', env=env, log_path=log('irregularity_source'),
+                         params_file=params_file,
                          params={'track': args.track, 'speed_mps': speed_mps,
                                  'time_scale': time_scale, 'wait_for_subscribers': 1,
                                  'length_m': speed_mps * (duration_s + 10.0) + 50.0})

@@ -18,6 +18,7 @@ engine's other outputs, positive up per REP 103) go out the same way on
 each only while a reader is matched.
 """
 
+import copy
 import math
 import sys
 import time
@@ -44,7 +45,8 @@ from vt_dynamics.nodes.ros_parameters import touches_vehicle_parameters
 from vt_dynamics.nodes.ros_parameters import vehicle_parameters_from_node
 from vt_dynamics.nodes.runner import run_node
 from vt_dynamics.ros.state_topic import StatePublisher
-from vt_dynamics.ros.streams import publish_until_sent, stream_qos, StreamReader
+from vt_dynamics.ros.streams import (is_keep_all, publish_until_sent, qos_overriding_options,
+                                     stream_qos, StreamReader)
 
 INPUT_TOPIC = contract.IRREGULARITY_TOPIC
 OUTPUT_TOPICS = contract.FORCE_TOPICS
@@ -155,7 +157,6 @@ class DynamicsNode(Node):
                                option('input_history'), 'input')
         output_qos = stream_qos(option('output_reliability'), option('output_depth'),
                                 option('output_history'), 'output')
-        self._lossless_output = option('output_history') == 'keep_all'
         self.output_retries = 0
         self.malformed_inputs = 0
         #: Messages published on wheel_force/batch.
@@ -180,16 +181,18 @@ class DynamicsNode(Node):
         # serialising a WrenchStamped object per axle and step (doc/performance.md).
         self._templates = [WrenchTemplate(frame) for frame in contract.AXLE_FRAMES]
         # Not self._publishers: that is rclpy.Node's own list of every publisher it owns.
-        self._force_publishers = [self.create_publisher(WrenchStamped, topic, output_qos)
+        self._force_publishers = [self._output_publisher(WrenchStamped, topic, output_qos)
                                   for topic in OUTPUT_TOPICS]
+        # Lossless when the forces keep all (the node's option or a qos_overrides parameter).
+        self._lossless_output = is_keep_all(self._force_publishers[0].qos_profile)
         self._publish_calls = [publisher.publish for publisher in self._force_publishers]
-        self._batch_publisher = self.create_publisher(JointTrajectory, BATCH_TOPIC, output_qos)
+        self._batch_publisher = self._output_publisher(JointTrajectory, BATCH_TOPIC, output_qos)
         # The carbody accelerations: same QoS, decimation and reader check as the forces.
         self._acceleration_templates = [AccelTemplate(frame) for frame in contract.CARBODY_FRAMES]
         self._acceleration_publishers = [
-            self.create_publisher(AccelStamped, topic, output_qos)
+            self._output_publisher(AccelStamped, topic, output_qos)
             for topic in contract.ACCELERATION_TOPICS]
-        self._acceleration_batch_publisher = self.create_publisher(
+        self._acceleration_batch_publisher = self._output_publisher(
             JointTrajectory, contract.ACCELERATION_BATCH_TOPIC, output_qos)
         self.acceleration_batch_messages = 0
         #: Input messages taken and fully processed (their outputs published).
@@ -450,6 +453,11 @@ class DynamicsNode(Node):
             f'{params.secondary_damping_ratio:.4g}')
         return SetParametersResult(successful=True)
 
+    def _output_publisher(self, msg_type, topic, qos):
+        """A data publisher that takes the standard ``qos_overrides.<topic>.publisher.*``."""
+        return self.create_publisher(msg_type, topic, copy.copy(qos),
+                                     qos_overriding_options=qos_overriding_options())
+
     # ---- diagnostics ----
     def diagnostic_status(self):
         """Return the current DiagnosticStatus of the input stream (and advance the period)."""
@@ -512,6 +520,9 @@ class DynamicsNode(Node):
                                       for publisher in self._force_publishers),
             'acceleration_subscribers': min(publisher.get_subscription_count()
                                             for publisher in self._acceleration_publishers),
+            # The streams' history in effect (options or qos_overrides): lossless or not.
+            'input_keep_all': is_keep_all(self._input.qos(0)),
+            'output_keep_all': self._lossless_output,
         }
         values.update(counts)
         values[contract.INPUT_LOSS_EVENTS] = engine.input_loss_events

@@ -46,7 +46,8 @@ from vt_dynamics.contract import IRREGULARITY_TOPIC, NANOSECONDS_PER_SECOND, TRA
 from vt_dynamics.model.profile_source import build_profile, build_schedule, relative_stamps_ns
 from vt_dynamics.nodes.options import declare_options, Option
 from vt_dynamics.nodes.runner import run_node
-from vt_dynamics.ros.streams import publish_until_sent, stream_qos
+from vt_dynamics.ros.streams import (is_keep_all, publish_until_sent, qos_overriding_options,
+                                     stream_qos)
 
 OUTPUT_TOPIC = IRREGULARITY_TOPIC
 #: Rate of the pacing timer [Hz]; each tick publishes all due samples.
@@ -153,8 +154,10 @@ class IrregularitySource(Node):
         self._publisher = self.create_publisher(
             PointStamped, OUTPUT_TOPIC,
             stream_qos(value('output_reliability'), value('output_depth'),
-                       value('output_history'), 'output'))
-        self._lossless = value('output_history') == 'keep_all'
+                       value('output_history'), 'output'),
+            qos_overriding_options=qos_overriding_options())
+        # Lossless when it keeps all (the option, or a qos_overrides parameter).
+        self._lossless = is_keep_all(self._publisher.qos_profile)
         #: Publishes retried because a keep_all reader held us back.
         self.output_retries = 0
         self._timer = self.create_timer(1.0 / PACING_RATE_HZ, self._on_tick)

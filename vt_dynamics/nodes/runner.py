@@ -15,6 +15,7 @@ import time
 
 import rclpy
 from rclpy.exceptions import ParameterException
+from rclpy.qos_overriding_options import InvalidQosOverridesError
 from rclpy.executors import ExternalShutdownException
 
 from vt_dynamics.model.parameters import ParameterError
@@ -32,7 +33,8 @@ SERVICE_CALLS = 3
 
 
 def run_node(node_factory, args=None,
-             user_errors=(ValueError, ParameterError, ParameterException)):
+             user_errors=(ValueError, ParameterError, ParameterException,
+                          InvalidQosOverridesError)):
     """
     Create a node with ``node_factory()`` and spin it until SIGINT or SIGTERM.
 

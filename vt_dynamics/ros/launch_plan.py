@@ -10,6 +10,7 @@ they match in any namespace), ``use_sim_time``, and per-node parameters.
 
 from dataclasses import dataclass, field
 from pathlib import Path
+import sys
 
 from vt_dynamics.ros.processes import format_param_value
 
@@ -54,6 +55,37 @@ def normalise_namespace(namespace):
             raise ValueError(f'namespace {namespace!r}: {part!r} is not a valid ROS name '
                              '(letters, digits and _, not starting with a digit)')
     return text
+
+
+#: The parameters file of the lossless chain (keyed ``/**``: every node, any namespace).
+LOSSLESS_PARAMS = 'lossless.yaml'
+
+
+def config_file(name):
+    """
+    Return the path of one of the package's ``config`` files.
+
+    Looked up in the package's share directory (a colcon or pip install), then next to the
+    source tree (an editable install).
+
+    Raises
+    ------
+    FileNotFoundError
+        Naming every place looked in.
+
+    """
+    candidates = [Path(sys.prefix) / 'share' / 'vt_dynamics' / 'config' / name,
+                  Path(__file__).resolve().parents[2] / 'config' / name]
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        candidates.insert(0, Path(get_package_share_directory('vt_dynamics')) / 'config' / name)
+    except (ImportError, LookupError, ValueError):
+        pass
+    for candidate in candidates:
+        if candidate.is_file():
+            return candidate
+    raise FileNotFoundError(f'config file {name} not found in '
+                            + ', '.join(str(path.parent) for path in candidates))
 
 
 def chain_plan(namespace='/', use_sim_time=False, params_files=(), config_dir=None,

@@ -25,8 +25,11 @@ losing samples.
 import copy
 import time
 
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos_overriding_options import _declare_qos_parameters, QoSOverridingOptions
+from rclpy.subscription import Subscription
 from rclpy.type_support import check_for_type_support
 
 from vt_dynamics.analysis.sequence import SequenceLossCounter
@@ -75,6 +78,32 @@ def stream_qos(reliability, depth, history, parameter_prefix):
                          'only between reliable endpoints)')
     return QoSProfile(history=HISTORY_POLICIES[history], depth=depth,
                       reliability=RELIABILITY_POLICIES[reliability])
+
+
+def _check_overridden_qos(qos):
+    """Refuse a KEEP_ALL + BEST_EFFORT override: there is no back-pressure without reliable."""
+    if qos.history == HistoryPolicy.KEEP_ALL and qos.reliability == ReliabilityPolicy.BEST_EFFORT:
+        return SetParametersResult(successful=False, reason="history 'keep_all' needs "
+                                   "reliability 'reliable' (back-pressure exists only "
+                                   'between reliable endpoints)')
+    return SetParametersResult(successful=True)
+
+
+def qos_overriding_options():
+    """
+    Return the standard QoS overrides of a data stream: history, depth and reliability.
+
+    With them every data publisher and subscription of the nodes takes the ROS parameters
+    ``qos_overrides.<fully qualified topic>.<publisher|subscription>.<history|depth|reliability>``
+    (read-only, set at start in a parameters file or on the command line), which win over the
+    node's own ``*_history`` / ``*_depth`` / ``*_reliability`` options (their defaults).
+    """
+    return QoSOverridingOptions.with_default_policies(callback=_check_overridden_qos)
+
+
+def is_keep_all(qos):
+    """Tell whether a (possibly overridden) QoS profile keeps all samples (lossless)."""
+    return qos.history == HistoryPolicy.KEEP_ALL
 
 
 def reliability_option(value, parameter_name):
@@ -187,6 +216,11 @@ class StreamReader:
         what the publishers offer.
         """
         check_for_type_support(msg_type)
+        # The standard qos_overrides.<topic>.subscription.* parameters, as create_subscription
+        # declares them (on a copy: one profile may serve several topics).
+        qos = copy.copy(qos)
+        _declare_qos_parameters(Subscription, self._node, self._node.resolve_topic_name(topic),
+                                qos, qos_overriding_options())
         handle = self._subscribe(msg_type, topic, qos)
         self._handles.append(handle)
         self._types.append(msg_type)
@@ -202,6 +236,10 @@ class StreamReader:
         with self._node.handle:
             return _rclpy.Subscription(self._node.handle, msg_type, topic,
                                        qos.get_c_qos_profile())
+
+    def qos(self, index):
+        """Return the QoS profile of subscription ``index`` (after any qos_overrides)."""
+        return self._qos[index]
 
     def reliability(self, index):
         """Return the reliability of subscription ``index``: 'reliable' or 'best_effort'."""
