@@ -1,6 +1,8 @@
 """
-ROS conventions for QoS: the standard ``qos_overrides.<topic>.<entity>.<policy>`` parameters and
-the one parameters file of the lossless chain (``config/lossless.yaml``, keyed ``/**``).
+ROS conventions for QoS: the standard overrides and the one lossless parameters file.
+
+The ``qos_overrides.<topic>.<entity>.<policy>`` parameters, and ``config/lossless.yaml``
+(keyed ``/**``) for the whole lossless chain.
 
 Checked where it counts: in the QoS the ROS graph reports for the running node's endpoints.
 """
@@ -20,7 +22,7 @@ CONFIG_DIR = Path(__file__).resolve().parents[2] / 'config'
 
 
 def _reliability(ros_probe, topic, kind, node_name):
-    """The reliability the ROS graph reports (DDS discovery carries it; not the history)."""
+    """Return the reliability the ROS graph reports (discovery carries it, not the history)."""
     def infos():
         found = (ros_probe.node.get_publishers_info_by_topic(topic) if kind == 'pub'
                  else ros_probe.node.get_subscriptions_info_by_topic(topic))

@@ -454,7 +454,7 @@ class DynamicsNode(Node):
         return SetParametersResult(successful=True)
 
     def _output_publisher(self, msg_type, topic, qos):
-        """A data publisher that takes the standard ``qos_overrides.<topic>.publisher.*``."""
+        """Create a data publisher taking the standard ``qos_overrides.<topic>.publisher.*``."""
         return self.create_publisher(msg_type, topic, copy.copy(qos),
                                      qos_overriding_options=qos_overriding_options())
 

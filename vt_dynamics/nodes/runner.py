@@ -15,8 +15,8 @@ import time
 
 import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.qos_overriding_options import InvalidQosOverridesError
 from rclpy.executors import ExternalShutdownException
+from rclpy.qos_overriding_options import InvalidQosOverridesError
 
 from vt_dynamics.model.parameters import ParameterError
 
