@@ -96,6 +96,8 @@ setup(
             'dynamics_node = vt_dynamics.nodes.dynamics_node:main',
             'irregularity_source = vt_dynamics.nodes.irregularity_source:main',
             'force_monitor = vt_dynamics.nodes.force_monitor:main',
+            'managed_dynamics_node = vt_dynamics.nodes.managed:main_dynamics',
+            'managed_force_monitor = vt_dynamics.nodes.managed:main_monitor',
             'vt-dynamics = vt_dynamics.cli.main:main',
         ],
     },

@@ -123,19 +123,31 @@ class DynamicsNode(Node):
 
     """
 
+    #: Build the model and the topics at construction (the managed variant waits for
+    #: its configure transition: nodes/managed.py).
+    build_at_init = True
+
     def __init__(self, node_name='dynamics_node', **kwargs):
         super().__init__(node_name, **kwargs)
         params = declare_vehicle_parameters(self, dynamic_ratios=True)
         declare_options(self, _OPTIONS)
         declare_options(self, RATE_OPTIONS)
-        self.rates = InputRateDiagnostics(
-            self, contract.status_prefix(self.get_namespace(), self.get_name()))
         self.declare_parameter('static_wheel_load_n', float(params.static_wheel_load_n),
                                ParameterDescriptor(
                                    name='static_wheel_load_n', read_only=True,
                                    description='Q0 [N]: static wheel load of the parameter '
                                    'set (informational; Delta Q is relative to it)'),
                                ignore_override=True)
+        #: Whether input is taken and outputs published (always, unless managed).
+        self.active = self.build_at_init
+        if self.build_at_init:
+            self.build()
+
+    def build(self):
+        """Build the engine, the topics, the service and the timer from the parameters."""
+        params = vehicle_parameters_from_node(self)
+        self.rates = InputRateDiagnostics(
+            self, contract.status_prefix(self.get_namespace(), self.get_name()))
         option = self._option
         limits = InputLimits(
             max_irregularity_m=option('max_irregularity_m'),
@@ -176,7 +188,10 @@ class DynamicsNode(Node):
         self._last_message = dict.fromkeys(kinds, '')
         self._last_input_monotonic_s = None
         self._diagnostics_counts = (0, dict(self.engine.counts), time.monotonic())
+        self._build_topics(input_qos, output_qos)
+        self._log_ready(params)
 
+    def _build_topics(self, input_qos, output_qos):
         # Pre-serialised messages with the stamp and force patched in: cheaper than
         # serialising a WrenchStamped object per axle and step (doc/performance.md).
         self._templates = [WrenchTemplate(frame) for frame in contract.AXLE_FRAMES]
@@ -210,7 +225,9 @@ class DynamicsNode(Node):
         self._service = None
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.create_timer(diagnostics_period_s, self._publish_diagnostics)
+        self.create_timer(self._option('diagnostics_period_s'), self._publish_diagnostics)
+
+    def _log_ready(self, params):
         self.get_logger().info(
             f'{contract.READY_LOG}{INPUT_TOPIC} -> {OUTPUT_TOPICS[0]}..4, '
             f'{contract.ACCELERATION_TOPIC_FAMILY} at '
@@ -233,8 +250,12 @@ class DynamicsNode(Node):
         Wait up to ``timeout_s`` for input, then process what is ready (the runner's loop).
 
         ``service`` (the runner's executor service) is called while a keep_all output is
-        held back by a slow reader, so diagnostics and services keep running.
+        held back by a slow reader, so diagnostics and services keep running. An inactive
+        managed node takes nothing (its input waits in the reader's history).
         """
+        if not self.active:
+            time.sleep(timeout_s)
+            return 0
         self._service = service
         if not self._input.wait(timeout_s):
             self._flush_old_accelerations()
@@ -540,9 +561,15 @@ class DynamicsNode(Node):
         self._state_fields = state_fields(values)
         return status
 
+    def destroy_streams(self):
+        """Destroy the raw input stream (the other entities are rclpy's)."""
+        if hasattr(self, '_input'):
+            self._input.destroy()
+            del self._input
+
     def destroy_node(self):
         """Destroy the input stream, then the node."""
-        self._input.destroy()
+        self.destroy_streams()
         return super().destroy_node()
 
     def _publish_diagnostics(self):

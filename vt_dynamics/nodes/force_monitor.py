@@ -139,11 +139,23 @@ class ForceMonitor(Node):
 
     """
 
+    #: Build the streams and the topics at construction (the managed variant waits for its
+    #: configure transition: nodes/managed.py).
+    build_at_init = True
+
     def __init__(self, node_name='force_monitor', **kwargs):
         super().__init__(node_name, **kwargs)
-        self.params = declare_vehicle_parameters(self, dynamic_ratios=True)
+        declare_vehicle_parameters(self, dynamic_ratios=True)
         declare_options(self, PARAMETERS)
         declare_options(self, RATE_OPTIONS)
+        #: Whether forces are taken and statistics published (always, unless managed).
+        self.active = self.build_at_init
+        if self.build_at_init:
+            self.build()
+
+    def build(self):
+        """Build the trackers, the streams, the outputs and the timers from the parameters."""
+        self.params = vehicle_parameters_from_node(self)
         self.rates = InputRateDiagnostics(
             self, contract.status_prefix(self.get_namespace(), self.get_name()))
         value = self.value
@@ -300,6 +312,9 @@ class ForceMonitor(Node):
     # ---- input ----
     def pump(self, timeout_s, service=None):
         """Wait up to ``timeout_s`` for force messages and queue what is ready (runner loop)."""
+        if not self.active:  # an inactive managed node: the input waits in the readers
+            time.sleep(timeout_s)
+            return 0
         taken = 0
         samples, first_ns, last_ns = 0, None, None  # of axle 1, for the rate statuses
         for index in self.forces.wait(timeout_s):
@@ -394,10 +409,14 @@ class ForceMonitor(Node):
 
     # ---- outputs ----
     def _publish_rms(self):
+        if not self.active:
+            return
         self._drain()
         self.outputs.publish_rms(self.trackers, self.predicted_sigma_n())
 
     def _publish_spectra(self):
+        if not self.active:
+            return
         self._drain()
         self.outputs.publish_spectra(self.trackers, self._prediction)
         if self.comfort is not None:
@@ -429,14 +448,21 @@ class ForceMonitor(Node):
         self._state.publish({f'{group}/{key}': value for group, values in groups.items()
                              for key, value in state_fields(values).items()})
 
-    def destroy_node(self):
-        """Stop the prediction worker (without waiting for a running job), then the node."""
+    def destroy_streams(self):
+        """Stop the prediction worker (without waiting for a job) and the raw streams."""
+        if not hasattr(self, 'forces'):
+            return
         self._prediction.close()
         self.forces.destroy()
         if self.comfort is not None:
             self.comfort.destroy()
         if self.track is not None:
             self.track.destroy()
+        del self.forces
+
+    def destroy_node(self):
+        """Destroy the streams, then the node."""
+        self.destroy_streams()
         return super().destroy_node()
 
 
