@@ -490,6 +490,20 @@ class DynamicsNode(Node):
         self._diagnostics_counts = (engine.accepted_count, counts, now_s)
         for kind in counts:
             self._flush_warning(kind, now_s)
+        level, reasons = self._status_reasons(counts, counts_before, now_s)
+        status = DiagnosticStatus(
+            level=level, hardware_id='vt_dynamics',
+            name=contract.status_prefix(self.get_namespace(), self.get_name())
+            + contract.NODE_STATUS_SUFFIX,
+            message='; '.join(reasons) if reasons else 'running')
+        values = self._status_values(engine.accepted_count - accepted_before, elapsed_s)
+        status.values = [KeyValue(key=key, value=str(value)) for key, value in values.items()]
+        self._state_fields = state_fields(values)
+        return status
+
+    def _status_reasons(self, counts, counts_before, now_s):
+        """Return the input stream status's (level, reasons in words) of this period."""
+        engine = self.engine
         rejected = {kind: counts[kind] - counts_before[kind] for kind in REJECTION_KINDS
                     if counts[kind] > counts_before[kind]}
         lost = counts[INPUT_LOST] - counts_before[INPUT_LOST]
@@ -518,17 +532,17 @@ class DynamicsNode(Node):
                            f'({self.vehicle_length_m:.2f} m)')
         if reasons and level == DiagnosticStatus.OK:
             level = DiagnosticStatus.WARN
-        status = DiagnosticStatus(
-            level=level, hardware_id='vt_dynamics',
-            name=contract.status_prefix(self.get_namespace(), self.get_name())
-            + contract.NODE_STATUS_SUFFIX,
-            message='; '.join(reasons) if reasons else 'running')
+        return level, reasons
+
+    def _status_values(self, accepted_in_period, elapsed_s):
+        """Return the input stream status's values (numbers and flags) by key."""
+        engine = self.engine
         lag_s = math.nan
         if engine.last_input_stamp_ns is not None and engine.last_output_stamp_ns is not None:
             lag_s = ((engine.last_input_stamp_ns - engine.last_output_stamp_ns)
                      / contract.NANOSECONDS_PER_SECOND)
         values = {
-            'input_rate_hz': (engine.accepted_count - accepted_before) / elapsed_s,
+            'input_rate_hz': accepted_in_period / elapsed_s,
             contract.IMPLIED_SPEED: engine.implied_speed_mps,
             'lag_s': lag_s,
             contract.ACCEPTED: engine.accepted_count,
@@ -545,7 +559,7 @@ class DynamicsNode(Node):
             'input_keep_all': is_keep_all(self._input.qos(0)),
             'output_keep_all': self._lossless_output,
         }
-        values.update(counts)
+        values.update(engine.counts)
         values[contract.INPUT_LOSS_EVENTS] = engine.input_loss_events
         # Samples whose outputs are all published: a status sent from inside a held-back
         # publish (the executor runs then) must not count the samples still being processed.
@@ -557,9 +571,7 @@ class DynamicsNode(Node):
         values['acceleration_batch_messages'] = self.acceleration_batch_messages
         values[contract.STATE_FAULTS] = self.state_faults
         values[contract.CONTACT_LOSS_SAMPLES] = self.contact_loss_samples
-        status.values = [KeyValue(key=key, value=str(value)) for key, value in values.items()]
-        self._state_fields = state_fields(values)
-        return status
+        return values
 
     def destroy_streams(self):
         """Destroy the raw input stream (the other entities are rclpy's)."""

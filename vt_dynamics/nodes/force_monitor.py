@@ -121,6 +121,11 @@ PARAMETERS = {
 }
 
 
+#: The dynamic parameters checked together (at build and on every change).
+CHECKED_DYNAMIC = ('track', 'wavelength_min_m', 'wavelength_max_m', 'total_force_limit_n',
+                   'dynamic_force_limit_n', 'rms_limit_n', 'warn_fraction', 'stale_timeout_s')
+
+
 class ForceMonitor(Node):
     """
     Monitor the four wheel-force streams: RMS, spectra, prediction, limits, diagnostics.
@@ -163,10 +168,7 @@ class ForceMonitor(Node):
                      'diagnostics_period_s'):
             require_positive(name, value(name), 'Hz' if name.endswith('hz') else (
                 'm/s' if name.endswith('mps') else 's'))
-        self._check_dynamic(value('track'), value('wavelength_min_m'),
-                            value('wavelength_max_m'), value('total_force_limit_n'),
-                            value('dynamic_force_limit_n'), value('rms_limit_n'),
-                            value('warn_fraction'), value('stale_timeout_s'))
+        self._check_dynamic({name: value(name) for name in CHECKED_DYNAMIC})
         reliability = reliability_option(value('input_reliability'), 'input_reliability')
         force_qos = stream_qos('reliable' if reliability == AUTO_RELIABILITY else reliability,
                                value('input_depth'), value('input_history'), 'input')
@@ -183,7 +185,12 @@ class ForceMonitor(Node):
 
         self.status = MonitorStatus(self)
         self._prediction = PredictionCache(self.params, value('speed_band_mps'))
+        self._build_inputs(force_qos, adaptive)
+        self._build_outputs(adaptive)
 
+    def _build_inputs(self, force_qos, adaptive):
+        """Create the force, track and acceleration streams and the speed subscription."""
+        value = self.value
         # Raw CDR taken in bulk with sequence numbers (ros/streams.py): exact loss counts.
         self.forces = StreamReader(self)
         self.batch_input = value('input_topics') == 'batch'
@@ -203,6 +210,10 @@ class ForceMonitor(Node):
         self.comfort = (RideComfort(self, force_qos, adaptive) if value('ride_comfort')
                         else None)
         self.create_subscription(TwistStamped, contract.SPEED_TOPIC, self._on_speed, LATCHED_QOS)
+
+    def _build_outputs(self, adaptive):
+        """Create the output topics, the model follower and the timers; log ready."""
+        value = self.value
         self._state = StatePublisher(self, contract.STATE_TOPIC)
         self.outputs = MonitorOutputs(self)
         self._diagnostics_publisher = self.create_publisher(
@@ -236,8 +247,10 @@ class ForceMonitor(Node):
         return self.get_parameter(name).value
 
     @staticmethod
-    def _check_dynamic(track, wavelength_min_m, wavelength_max_m, total_force_limit_n,
-                       dynamic_force_limit_n, rms_limit_n, warn_fraction, stale_timeout_s):
+    def _check_dynamic(values):
+        """Check the dynamic parameters :data:`CHECKED_DYNAMIC` (``{name: value}``)."""
+        track, warn_fraction = values['track'], values['warn_fraction']
+        wavelength_min_m, wavelength_max_m = values['wavelength_min_m'], values['wavelength_max_m']
         if track not in ('low', 'high'):
             raise ValueError(f"track = {track!r} must be 'low' or 'high'")
         if not (math.isfinite(wavelength_min_m) and math.isfinite(wavelength_max_m)
@@ -245,24 +258,22 @@ class ForceMonitor(Node):
             raise ValueError(
                 f'wavelength_min_m = {wavelength_min_m!r}, wavelength_max_m = '
                 f'{wavelength_max_m!r} must satisfy 0 < min < max [m]')
-        require_positive('total_force_limit_n', total_force_limit_n, 'N')
-        for name, limit in (('dynamic_force_limit_n', dynamic_force_limit_n),
-                            ('rms_limit_n', rms_limit_n)):
+        require_positive('total_force_limit_n', values['total_force_limit_n'], 'N')
+        for name in ('dynamic_force_limit_n', 'rms_limit_n'):
+            limit = values[name]
             if not (math.isfinite(limit) and limit >= 0.0):
                 raise ValueError(f'{name} = {limit!r} must be >= 0 [N] (0 = off)')
         if not 0.0 < warn_fraction <= 1.0:
             raise ValueError(f'warn_fraction = {warn_fraction!r} must be in (0, 1]')
-        require_positive('stale_timeout_s', stale_timeout_s, 's')
+        require_positive('stale_timeout_s', values['stale_timeout_s'], 's')
 
     def _on_set_parameters(self, parameters):
-        values = {name: self.value(name) for name in (
-            'track', 'wavelength_min_m', 'wavelength_max_m', 'total_force_limit_n',
-            'dynamic_force_limit_n', 'rms_limit_n', 'warn_fraction', 'stale_timeout_s')}
+        values = {name: self.value(name) for name in CHECKED_DYNAMIC}
         for parameter in parameters:
             if parameter.name in values:
                 values[parameter.name] = parameter.value
         try:
-            self._check_dynamic(**values)
+            self._check_dynamic(values)
             params = self._model(parameters)
         except (ValueError, TypeError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))

@@ -132,26 +132,14 @@ class MonitorStatus:
         rate_hz = (received - received_before) / len(trackers) / max(now_s - since_s, 1e-9)
         silent_s = math.inf if m.last_receive_s is None else now_s - m.last_receive_s
         stale = silent_s > m.value('stale_timeout_s')
-        reasons = []
         # Topics with a matched writer: tells "no publisher (yet)" from "a silent publisher".
         n_topics = len(m.forces.topics)
         matched_topics = sum(1 for index in range(n_topics)
                              if m.forces.publisher_count(index) >= 1)
-        if m.last_receive_s is None:
-            reasons.append(f'stale input (no force message yet; {matched_topics} of '
-                           f'{n_topics} force topics matched)')
-        elif stale:
-            reasons.append(f'stale input (no force message for {silent_s:.1f} s)')
-        if input_lost > input_lost_before:
-            # Missed by this monitor (transport), not missing from the dynamics node's output.
-            reasons.append(f'input overrun: {input_lost - input_lost_before} force messages '
-                           'lost')
-        if gaps > gaps_before:
-            reasons.append(f'{gaps - gaps_before} gap(s)')
-        if lost > lost_before:
-            reasons.append(f'{lost - lost_before} lost sample(s)')
-        if restarts > restarts_before:
-            reasons.append(f'{restarts - restarts_before} restart(s) of the force stream')
+        reasons = self._stream_reasons(
+            (matched_topics, n_topics), (silent_s, stale),
+            (input_lost - input_lost_before, gaps - gaps_before, lost - lost_before,
+             restarts - restarts_before))
         periods = [tracker.period_s for tracker in trackers if tracker.period_s is not None]
         values = {
             'rate_hz': rate_hz,
@@ -178,6 +166,40 @@ class MonitorStatus:
             contract.SUBSCRIBED_TOPICS: n_topics,
             'batch_input': m.batch_input,
         }
+        self._add_track_and_model(values)
+        return self.make(WARN if reasons else OK, 'stream',
+                         '; '.join(reasons) if reasons else 'receiving', values)
+
+    def _stream_reasons(self, matched, silence, new_counts):
+        """
+        Return the stream status's reasons in words.
+
+        ``matched`` is (topics with a writer, topics), ``silence`` (seconds since the last
+        force message, stale?), ``new_counts`` the period's (input lost, gaps, lost samples,
+        restarts).
+        """
+        (matched_topics, n_topics), (silent_s, stale) = matched, silence
+        input_lost, gaps, lost, restarts = new_counts
+        reasons = []
+        if self._monitor.last_receive_s is None:
+            reasons.append(f'stale input (no force message yet; {matched_topics} of '
+                           f'{n_topics} force topics matched)')
+        elif stale:
+            reasons.append(f'stale input (no force message for {silent_s:.1f} s)')
+        if input_lost:
+            # Missed by this monitor (transport), not missing from the dynamics node's output.
+            reasons.append(f'input overrun: {input_lost} force messages lost')
+        if gaps:
+            reasons.append(f'{gaps} gap(s)')
+        if lost:
+            reasons.append(f'{lost} lost sample(s)')
+        if restarts:
+            reasons.append(f'{restarts} restart(s) of the force stream')
+        return reasons
+
+    def _add_track_and_model(self, values):
+        """Add the track-quality and model-source values to the stream status's ``values``."""
+        m = self._monitor
         if m.track is not None:
             latest = m.track.latest
             values['d1_std_m'] = latest.std_m if latest is not None else math.nan
@@ -192,8 +214,6 @@ class MonitorStatus:
             else f'own parameters ({follower.target} not seen yet)')
         if m.prediction_error:
             values['prediction_error'] = m.prediction_error
-        return self.make(WARN if reasons else OK, 'stream',
-                         '; '.join(reasons) if reasons else 'receiving', values)
 
     def make(self, level, suffix, message, values):
         """Return a status named ``<prefix>: <suffix>`` with ``values`` formatted."""
