@@ -98,11 +98,12 @@ def test_two_vehicles_in_two_namespaces(start_node, ros_probe, tmp_path):
         prefix = namespace[1:]
         stream = latest[f'{prefix}/force_monitor: stream']
         # Each monitor reads its own vehicle: its own batch topic, one matched writer, its
-        # own node's speed (the other vehicle's statuses are on the same /diagnostics).
+        # own node's speed (its namespace's vehicle/speed topic).
         assert stream['input_topics'] == contract.absolute(contract.BATCH_TOPIC, namespace)
         assert stream[contract.MATCHED_TOPICS] == '1'
         assert float(stream['speed_mps']) == pytest.approx(speed_mps, rel=1e-6)
-        assert stream['speed_source'] == f'{prefix}/dynamics_node diagnostics'
+        assert stream['speed_source'] == \
+            f'{contract.absolute(contract.SPEED_TOPIC, namespace)} topic'
         # The monitor's config file applied in the namespace (its window_s is 2 s here).
         expected = sigma_q(params, float(stream['speed_mps']), track='low')
         for axle in contract.AXLES:
