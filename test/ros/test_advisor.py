@@ -44,11 +44,13 @@ def test_apply_advice_closes_the_loop(start_node, ros_probe):
     start_node('force_monitor', params={'window_s': WINDOW_S, 'diagnostics_period_s': PERIOD_S,
                                         'publish_hz': 4.0}).wait_for_log('ready', 20)
     # Lossless (keep_all: the source is held back rather than the node dropping input), as
-    # fast as the machine allows up to 10x real time: only the stamps matter here.
+    # fast as the machine allows up to 10x real time: only the stamps matter here. 24 km
+    # (345 s): the apply-advice process may take seconds (tens of simulated seconds) to start
+    # on a loaded machine, and the 122 s after its change must still be on the profile.
     start_node('dynamics_node', params={'input_history': 'keep_all'}).wait_for_log(
         'ready', timeout_s=20)
     start_node('irregularity_source', params={
-        'length_m': 16000.0, 'speed_mps': SPEED_MPS, 'time_scale': 10.0,
+        'length_m': 24000.0, 'speed_mps': SPEED_MPS, 'time_scale': 10.0,
         'wait_for_subscribers': 1, 'output_history': 'keep_all'})
 
     def advised():
@@ -89,7 +91,7 @@ def test_apply_advice_closes_the_loop(start_node, ros_probe):
     switch_stamp_ns = contract.stamp_to_ns(received_at_change[-1].message.header.stamp)
     target_ns = switch_stamp_ns + int((SETTLE_S + WINDOW_S) * NS)
     assert ros_probe.wait_until(lambda: rms.stamps_ns().size and rms.stamps_ns()[-1]
-                                >= target_ns, timeout_s=60), rms.stamps_ns()[-1:]
+                                >= target_ns, timeout_s=60), (rms.stamps_ns()[-1:], target_ns)
     after = next(m for m in rms.messages() if contract.stamp_to_ns(m.header.stamp) >= target_ns)
     ratio = after.wrench.force.z / expected
     print(f'zeta_b 0.22 -> {advice:.4f}: sigma_Q4 predicted '
