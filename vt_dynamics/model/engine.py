@@ -46,6 +46,7 @@ from .engine_types import (engine_output, EngineOutput, INPUT_LOST)  # noqa: F40
 from .force_model import (ACCELERATION_POINTS, check_substeps,  # noqa: F401
                           DEFAULT_BLOCK_STEPS, DEFAULT_SUBSTEPS, DiscreteForceModel,
                           EngineError, MAX_SUBSTEPS, N_FORCE_OUTPUTS, rate_to_period_ns)
+from .hertz_contact import check_contact, CONTACT_LAWS, HertzForceModel  # noqa: F401
 from .input_checks import (classify_sample, InputLimits, REJECTION_KINDS,  # noqa: F401
                            RESYNC_KINDS)
 from .profile_window import (ProfileWindow, SPLINE_LAG_SAMPLES,  # noqa: F401
@@ -113,11 +114,15 @@ class StreamingEngine:
     substeps : int
         Internal model steps per output step (the output stays on the ``rate_hz`` grid);
         must divide the output period into whole nanoseconds.
+    contact : str
+        The contact law: ``'linear'`` (the paper's k_H, the default: the lifted block
+        recursion) or ``'hertz'`` (Q = C_H delta^1.5 with loss of contact,
+        :mod:`.hertz_contact`); the outputs are Q - Q0 either way.
 
     """
 
     def __init__(self, params, rate_hz=1000.0, limits=None, block_length=DEFAULT_BLOCK_STEPS,
-                 substeps=DEFAULT_SUBSTEPS):
+                 substeps=DEFAULT_SUBSTEPS, contact='linear'):
         """Build the discrete model and start unsynchronised."""
         self.period_ns = rate_to_period_ns(rate_hz)
         self.rate_hz = NANOSECONDS_PER_SECOND / self.period_ns
@@ -125,8 +130,11 @@ class StreamingEngine:
         #: Internal step [ns]: output step k is internal step k * substeps.
         self.step_ns = self.period_ns // self.substeps
         self.limits = limits if limits is not None else InputLimits()
-        self.model = DiscreteForceModel(params, self.period_ns / NANOSECONDS_PER_SECOND,
-                                        block_length, self.substeps)
+        #: The contact law, ``'linear'`` or ``'hertz'``.
+        self.contact = check_contact(contact)
+        model_class = DiscreteForceModel if contact == 'linear' else HertzForceModel
+        self.model = model_class(params, self.period_ns / NANOSECONDS_PER_SECOND,
+                                 block_length, self.substeps)
         self.counts = dict.fromkeys(REJECTION_KINDS + RESYNC_KINDS, 0)
         self.counts[INPUT_LOST] = 0
         #: How many times input was lost (each may lose many samples).

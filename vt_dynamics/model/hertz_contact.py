@@ -1,0 +1,365 @@
+"""
+The nonlinear, unilateral Hertzian contact: the ``contact: hertz`` law of the engine.
+
+The paper linearises the wheel/rail contact (k_H per wheel). Where a wheel unloads (a severe
+dipped joint, a wheel flat) the linear spring pulls the wheel down onto the rail, which a real
+contact cannot. The law here is Hertz's, with loss of contact::
+
+    Q = C_H delta^(3/2)   for a compression delta > 0,     Q = 0 otherwise,
+
+with the compression delta = delta_0 + s, s = z_w - z_r - eta the relative displacement of the
+linear model (positive down, the paper's convention) and delta_0 the static compression. C_H is
+fixed so that the law's tangent stiffness at the static load Q0 is the paper's k_H, so the two
+laws agree for small motions::
+
+    Q0 = C_H delta_0^(3/2),   k_H = dQ/d delta (delta_0) = 3/2 C_H delta_0^(1/2)
+    =>  delta_0 = 3 Q0 / (2 k_H),   C_H = Q0 / delta_0^(3/2).
+
+Table 1 (Q0 = 58.18 kN, k_H = 1.5 GN/m) gives delta_0 = 58.2 um and C_H = 1.31e11 N/m^1.5.
+
+How it is integrated (:class:`HertzForceModel`): the linear model keeps k_H, and the
+nonlinear remainder r = Q - Q0 - k_H s of each wheel enters as a change of its input,
+eta_eff = eta - r / k_H (the contact term of the linear model is k_H (g - eta), so this adds
+exactly r to the wheel and its reaction to the track). The Tustin (trapezoidal) recursion of the
+linear model is kept as it is; at every internal step the four remainders are solved so that
+the force of the step's physical state is the Hertz force of its compression: the implicit
+trapezoidal rule of the nonlinear system (A-stable, second order). The four equations are
+coupled only through the 4 x 4 feed-through of the discrete model, whose off-diagonal terms
+are 1e-7 of the diagonal; each wheel's scalar equation is monotone and convex, so a Newton
+iteration per wheel, Gauss-Seidel over the four, converges from the linear answer in a few
+iterations (two for small motions).
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from .force_model import DEFAULT_BLOCK_STEPS, N_FORCE_OUTPUTS, output_state_space
+from .force_model import check_substeps, EngineError
+from .state_space import discretise_bilinear
+
+#: The contact laws of the engine: the paper's linearised spring (default) and Hertz's.
+CONTACT_LAWS = ('linear', 'hertz')
+#: Newton stops when no wheel's compression changed by more than this [m] (k_H times it is
+#: 1.5e-5 N: far below any force the model resolves, far above round-off of delta ~ 1e-4 m).
+NEWTON_TOLERANCE_M = 1e-14
+#: Iterations after which the Newton iteration is declared failed (it takes 2-6).
+NEWTON_MAX_ITERATIONS = 50
+
+
+def check_contact(contact):
+    """Return ``contact`` if it is one of :data:`CONTACT_LAWS`, else raise EngineError."""
+    if contact not in CONTACT_LAWS:
+        raise EngineError(f"contact = {contact!r} must be one of {', '.join(CONTACT_LAWS)}")
+    return contact
+
+
+@dataclass(frozen=True)
+class HertzLaw:
+    """
+    The per-wheel Hertz law Q = C_H delta^(3/2) (delta > 0), 0 otherwise.
+
+    Attributes
+    ----------
+    static_load_n : float
+        Q0, the static wheel load [N].
+    stiffness_n_per_m : float
+        k_H, the tangent stiffness at Q0 [N/m] (the paper's linearised contact, per wheel).
+    static_compression_m : float
+        delta_0 = 3 Q0 / (2 k_H) [m].
+    coefficient_n_per_m15 : float
+        C_H = Q0 / delta_0^(3/2) [N/m^1.5].
+
+    """
+
+    static_load_n: float
+    stiffness_n_per_m: float
+    static_compression_m: float
+    coefficient_n_per_m15: float
+
+    @classmethod
+    def from_params(cls, params):
+        """Return the law whose tangent stiffness at the static wheel load is the paper's k_H."""
+        q0, k_h = float(params.static_wheel_load_n), float(params.k_h)
+        delta_0 = 1.5 * q0 / k_h
+        return cls(q0, k_h, delta_0, q0 / (delta_0 * math.sqrt(delta_0)))
+
+    def total_force_n(self, compression_m):
+        """Return Q [N] of compressions delta [m] (arrays): C_H delta^1.5, 0 where delta <= 0."""
+        delta = np.maximum(np.asarray(compression_m, dtype=float), 0.0)
+        return self.coefficient_n_per_m15 * delta * np.sqrt(delta)
+
+    def dynamic_force_n(self, relative_m):
+        """Return Q - Q0 [N] of relative displacements s = z_w - z_r - eta [m] (arrays)."""
+        return self.total_force_n(self.static_compression_m + np.asarray(relative_m)) - (
+            self.static_load_n)
+
+
+class HertzForceModel:
+    """
+    The engine's model under the Hertz law: the linear Tustin model plus a per-step contact solve.
+
+    The same interface as :class:`.DiscreteForceModel` (``reset``, ``start_at_equilibrium``,
+    ``run``, ``rebuild``, ``state``, ``physical_state``), the same inputs and outputs: eta_1..4
+    at every internal step [m, positive down], out the per-wheel dynamic force Q - Q0 [N] (the
+    Hertz force: exactly -Q0 while a wheel is off the rail) and the carbody accelerations.
+
+    It steps one internal step at a time (the contact makes the recursion nonlinear, so no
+    lifted block form exists); every step is the same code with the same shapes, so the live
+    path (one sample per call) and a whole route give the same bits.
+
+    Per internal step k, with x the discrete (shifted) state x_d[k] and the force rows of the
+    discrete model split as y = C_f x + D_f u, the free force y_free = C_f x + D_f eta_k (the
+    linear model's force) and E = D_f / k_H + I, the compressions s solve, per wheel::
+
+        k_H s_i + sum_j E_ij r_j(s_j) = y_free_i,    r(s) = Q(delta_0 + s) - Q0 - k_H s,
+
+    and the step's input is u_k = eta_k - r / k_H: one product [x, u_k] @ W then gives the next
+    state, its free force rows and the step's accelerations.
+    """
+
+    def __init__(self, params, dt_s, block_length=DEFAULT_BLOCK_STEPS, substeps=1):
+        """Discretise ``params`` at ``dt_s / substeps`` [s]; ``block_length`` is not used."""
+        self.block_length = int(block_length)
+        self.substeps = check_substeps(substeps)
+        self.dt_s = float(dt_s)
+        self.step_s = self.dt_s / self.substeps
+        self._build(params)
+        self.reset()
+
+    def _build(self, params):
+        self.params = params
+        self.law = HertzLaw.from_params(params)
+        self.continuous = output_state_space(params)
+        self.discrete = discretise_bilinear(self.continuous, self.step_s)
+        d, n, f = self.discrete, self.n_states, N_FORCE_OUTPUTS
+        k_h = self.law.stiffness_n_per_m
+        #: D_f, the force rows' feed-through (4, 4), as rows of plain floats.
+        self._feed = d.d[:f, :f].tolist()
+        #: E = D_f / k_H + I: how the remainders move the forces (0.15 on the diagonal at 5 kHz).
+        self._coupling = (d.d[:f, :f] / k_h + np.eye(f)).tolist()
+        # One product per step, [x_k, u_k] @ W: x_{k+1} (n), C_f x_{k+1} (4), accelerations at
+        # step k (the non-force rows of C x_k + D u_k). Stored transposed (vector @ matrix).
+        stacked = np.vstack([np.hstack([d.a, d.b]),
+                             np.hstack([d.c[:f] @ d.a, d.c[:f] @ d.b]),
+                             np.hstack([d.c[f:], d.d[f:]])])
+        self._product_t = np.ascontiguousarray(stacked.T)
+        self._force_rows_t = np.ascontiguousarray(d.c[:f].T)
+
+    @property
+    def n_states(self):
+        """Return the number of states."""
+        return self.discrete.n_states
+
+    @property
+    def n_inputs(self):
+        """Return the number of inputs (the irregularity under each wheel)."""
+        return self.discrete.b.shape[1]
+
+    @property
+    def n_outputs(self):
+        """Return the number of outputs (forces, then accelerations)."""
+        return self.discrete.c.shape[0]
+
+    def reset(self):
+        """Put the state at rest (all coordinates and velocities zero)."""
+        self._set_state(np.zeros(self.n_states), last_step=None)
+
+    def _set_state(self, state, last_step):
+        """Set x_d (the state before the next internal step); ``last_step`` = (x_d, u) or None."""
+        #: The working vector [x_k, u_k] of the step product.
+        self._vector = np.zeros(self.n_states + self.n_inputs)
+        self._vector[:self.n_states] = state
+        #: C_f x_k of the state, as plain floats.
+        self._free = (self._vector[:self.n_states] @ self._force_rows_t).tolist()
+        #: The last compressions s [m]: the next step's Newton starts from the linear answer.
+        self._step_before = last_step
+
+    def start_at_equilibrium(self, eta_m, eta_rate_mps=None):
+        """
+        Start from the linear model's quasi-static state under eta [m] and its rate [m/s].
+
+        The linear equilibrium (see :meth:`.DiscreteForceModel.start_at_equilibrium`): on
+        level track it is the Hertz one too; under a displaced start the Hertz remainder is of
+        second order in the contact's deflection (a few newtons for an ORE track).
+        """
+        eta = np.asarray(eta_m, dtype=float)
+        rate = (np.zeros(self.n_inputs) if eta_rate_mps is None
+                else np.asarray(eta_rate_mps, dtype=float))
+        a, b = self.continuous.a, self.continuous.b
+        n = self.n_states // 2
+        static_map = -np.linalg.solve(a[n:, :n], b[n:])
+        physical = np.concatenate([static_map @ eta, static_map @ rate])
+        m = np.eye(self.n_states) - 0.5 * self.step_s * a
+        self._set_state(m @ physical - 0.5 * self.step_s * (b @ eta), last_step=None)
+
+    def start_from_state(self, state):
+        """Start from the discrete state x_d ``state`` (shape (n_states,))."""
+        state = np.asarray(state, dtype=float)
+        if state.shape != (self.n_states,):
+            raise ValueError(f'state must have shape ({self.n_states},), got {state.shape}')
+        self._set_state(state.copy(), last_step=None)
+
+    @property
+    def state(self):
+        """Copy of the discrete state x_d[k] (the state before the next internal step)."""
+        return self._vector[:self.n_states].copy()
+
+    def physical_state(self):
+        """Continuous state (q, q') at the last step taken, or None before any step."""
+        if self._step_before is None:
+            return None
+        x_before, u_last = self._step_before
+        a, b = self.continuous.a, self.continuous.b
+        m = np.eye(self.n_states) - 0.5 * self.step_s * a
+        return np.linalg.solve(m, x_before + 0.5 * self.step_s * (b @ u_last))
+
+    def rebuild(self, params):
+        """
+        Switch to new parameters mid-run, continuing the physical trajectory.
+
+        As :meth:`.DiscreteForceModel.rebuild`: the last step is re-taken with the new model
+        from the physical state at that step, with the same (effective) input.
+        """
+        last, physical = self._step_before, self.physical_state()
+        self._build(params)
+        if physical is None:
+            self.reset()
+            return
+        u_last = last[1]
+        a, b = self.continuous.a, self.continuous.b
+        m = np.eye(self.n_states) - 0.5 * self.step_s * a
+        x_before = m @ physical - 0.5 * self.step_s * (b @ u_last)
+        d = self.discrete
+        self._set_state(d.a @ x_before + d.b @ u_last, last_step=(x_before, u_last))
+
+    def _feed_through(self, eta):
+        """D_f eta of every step [N], shape (n, 4): elementwise, the same bits in any batch."""
+        feed = self._feed
+        columns = [eta[:, j] for j in range(N_FORCE_OUTPUTS)]
+        rows = []
+        for i in range(N_FORCE_OUTPUTS):
+            total = columns[0] * feed[i][0]
+            for j in range(1, N_FORCE_OUTPUTS):
+                total = total + columns[j] * feed[i][j]
+            rows.append(total)
+        return np.stack(rows, axis=1)
+
+    def run(self, eta_m):
+        """
+        Step the model over consecutive internal inputs.
+
+        Parameters
+        ----------
+        eta_m : array_like
+            Irregularity under axles 1..4 at consecutive internal steps [m], shape
+            (n * substeps, 4).
+
+        Returns
+        -------
+        numpy.ndarray
+            At every substeps-th internal step: Q - Q0 per wheel [N], then the carbody
+            accelerations [m/s^2, up], shape (n, n_out).
+
+        """
+        u = np.asarray(eta_m, dtype=float)
+        substeps, n_in = self.substeps, self.n_inputs
+        if u.ndim != 2 or u.shape[1] != n_in or u.shape[0] % substeps:
+            raise ValueError(f'eta_m must have shape (n * {substeps}, {n_in}) (inputs at every '
+                             f'internal step), got {u.shape}')
+        outputs = np.empty((u.shape[0] // substeps, self.n_outputs))
+        if u.shape[0]:
+            self._step_all(u, outputs)
+        return outputs
+
+    def _step_all(self, eta, outputs):
+        """The internal steps: a contact solve and one product each (a Python loop)."""
+        law, n, f = self.law, self.n_states, N_FORCE_OUTPUTS
+        k_h, q0, delta_0 = law.stiffness_n_per_m, law.static_load_n, law.static_compression_m
+        coefficient = law.coefficient_n_per_m15
+        coupling = self._coupling
+        solve = _contact_solver(k_h, q0, delta_0, coefficient, coupling)
+        eta_rows = eta.tolist()
+        feed_rows = self._feed_through(eta).tolist()
+        vector, product_t, free = self._vector, self._product_t, self._free
+        substeps, last = self.substeps, eta.shape[0] - 1
+        x_before = None
+        for k, (eta_k, feed_k) in enumerate(zip(eta_rows, feed_rows)):
+            forces, remainders = solve([free[i] + feed_k[i] for i in range(f)])
+            u_k = [eta_k[i] - remainders[i] / k_h for i in range(f)]
+            vector[n:] = u_k
+            if k == last:
+                x_before = vector[:n].copy()
+            result = vector @ product_t
+            vector[:n] = result[:n]
+            free = result[n:n + f].tolist()
+            if (k + 1) % substeps == 0:
+                row = outputs[k // substeps]
+                row[:f] = forces
+                row[f:] = result[n + f:]
+        self._free = free
+        self._step_before = (x_before, np.array(u_k))
+
+
+def _contact_solver(k_h, q0, delta_0, coefficient, coupling):
+    """
+    Return solve(y_free) -> (Q - Q0, r) per wheel: the compressions of one internal step.
+
+    Per wheel a Newton iteration on k_H s + E_ii r(s) = y_free - sum_(j != i) E_ij r_j, from
+    the linear answer s = y_free / k_H, the other wheels' r taken from the previous pass
+    (Jacobi). The off-diagonal E_ij are 1e-7 of E_ii, so one pass is enough unless the
+    remainders moved so much that the coupling could shift a compression by more than the
+    tolerance (a lift-off): then the pass is repeated. Plain floats, written out (four scalars:
+    numpy's per-call cost would dominate).
+    """
+    wheels = range(len(coupling))
+    diagonal = [coupling[i][i] for i in wheels]
+    off = [[(j, coupling[i][j]) for j in wheels if j != i] for i in wheels]
+    # Largest shift of a compression per newton of change in another wheel's remainder [m/N].
+    off_gain = max(abs(weight) for row in off for _, weight in row) / (
+        k_h * (1.0 - max(diagonal)))
+    tolerance = NEWTON_TOLERANCE_M
+    sqrt = math.sqrt
+
+    def newton(s, target, weight):
+        """Solve k_H s + weight r(s) = target by Newton from s: (s, Q - Q0, r)."""
+        for _ in range(NEWTON_MAX_ITERATIONS):
+            delta = delta_0 + s
+            if delta > 0.0:
+                root = sqrt(delta)
+                force, slope = coefficient * delta * root, 1.5 * coefficient * root
+            else:
+                force, slope = 0.0, 0.0
+            step = (k_h * s + weight * (force - q0 - k_h * s) - target) / (
+                k_h + weight * (slope - k_h))
+            s -= step
+            if abs(step) <= tolerance:
+                delta = delta_0 + s
+                force = coefficient * delta * sqrt(delta) if delta > 0.0 else 0.0
+                return s, force - q0, force - q0 - k_h * s
+        raise EngineError(f'the Hertz contact solve did not converge in {NEWTON_MAX_ITERATIONS} '
+                          f'iterations (last change {step!r} m)')
+
+    def remainder(s):
+        delta = delta_0 + s
+        force = coefficient * delta * sqrt(delta) if delta > 0.0 else 0.0
+        return force - q0 - k_h * s
+
+    def solve(free):
+        s = [y / k_h for y in free]
+        r = [remainder(value) for value in s]
+        forces = [0.0] * len(s)
+        for _ in range(NEWTON_MAX_ITERATIONS):
+            previous = r[:]
+            for i in wheels:
+                target = free[i]
+                for j, weight in off[i]:
+                    target -= weight * previous[j]
+                s[i], forces[i], r[i] = newton(s[i], target, diagonal[i])
+            moved = max(abs(a - b) for a, b in zip(r, previous))
+            if moved * off_gain <= tolerance:
+                return forces, r
+        raise EngineError('the Hertz contact solve did not converge between the wheels')
+
+    return solve
