@@ -55,6 +55,22 @@ def check_contact(contact):
     return contact
 
 
+def quasi_static_state(continuous, eta_m, eta_rate_mps=None):
+    """
+    Return the physical state (q, q') of the linear model's quasi-static start.
+
+    Displacements are the static equilibrium of ``x' = A x + B u`` under eta [m] (shape (4,)),
+    velocities the static response to the rate eta' [m/s] (default 0): the start of
+    :meth:`.DiscreteForceModel.start_at_equilibrium`, shape (n_states,).
+    """
+    eta = np.asarray(eta_m, dtype=float)
+    rate = np.zeros_like(eta) if eta_rate_mps is None else np.asarray(eta_rate_mps, dtype=float)
+    a, b = continuous.a, continuous.b
+    n = a.shape[0] // 2
+    static_map = -np.linalg.solve(a[n:, :n], b[n:])
+    return np.concatenate([static_map @ eta, static_map @ rate])
+
+
 @dataclass(frozen=True)
 class HertzLaw:
     """
@@ -146,6 +162,9 @@ class HertzForceModel:
                              np.hstack([d.c[f:], d.d[f:]])])
         self._product_t = np.ascontiguousarray(stacked.T)
         self._force_rows_t = np.ascontiguousarray(d.c[:f].T)
+        law = self.law
+        self._solve = _contact_solver(k_h, law.static_load_n, law.static_compression_m,
+                                      law.coefficient_n_per_m15, self._coupling)
 
     @property
     def n_states(self):
@@ -173,7 +192,9 @@ class HertzForceModel:
         self._vector[:self.n_states] = state
         #: C_f x_k of the state, as plain floats.
         self._free = (self._vector[:self.n_states] @ self._force_rows_t).tolist()
-        #: The last compressions s [m]: the next step's Newton starts from the linear answer.
+        #: The remainders r of the last step [N]: the next step's Newton starts from them.
+        self._remainders = [0.0] * self.n_inputs
+        #: (x_d, u) of the last internal step taken, or None.
         self._step_before = last_step
 
     def start_at_equilibrium(self, eta_m, eta_rate_mps=None):
@@ -185,12 +206,8 @@ class HertzForceModel:
         second order in the contact's deflection (a few newtons for an ORE track).
         """
         eta = np.asarray(eta_m, dtype=float)
-        rate = (np.zeros(self.n_inputs) if eta_rate_mps is None
-                else np.asarray(eta_rate_mps, dtype=float))
+        physical = quasi_static_state(self.continuous, eta, eta_rate_mps)
         a, b = self.continuous.a, self.continuous.b
-        n = self.n_states // 2
-        static_map = -np.linalg.solve(a[n:, :n], b[n:])
-        physical = np.concatenate([static_map @ eta, static_map @ rate])
         m = np.eye(self.n_states) - 0.5 * self.step_s * a
         self._set_state(m @ physical - 0.5 * self.step_s * (b @ eta), last_step=None)
 
@@ -275,18 +292,14 @@ class HertzForceModel:
 
     def _step_all(self, eta, outputs):
         """The internal steps: a contact solve and one product each (a Python loop)."""
-        law, n, f = self.law, self.n_states, N_FORCE_OUTPUTS
-        k_h, q0, delta_0 = law.stiffness_n_per_m, law.static_load_n, law.static_compression_m
-        coefficient = law.coefficient_n_per_m15
-        coupling = self._coupling
-        solve = _contact_solver(k_h, q0, delta_0, coefficient, coupling)
+        n, f, k_h, solve = self.n_states, N_FORCE_OUTPUTS, self.law.stiffness_n_per_m, self._solve
         eta_rows = eta.tolist()
         feed_rows = self._feed_through(eta).tolist()
         vector, product_t, free = self._vector, self._product_t, self._free
-        substeps, last = self.substeps, eta.shape[0] - 1
+        substeps, last, remainders = self.substeps, eta.shape[0] - 1, self._remainders
         x_before = None
         for k, (eta_k, feed_k) in enumerate(zip(eta_rows, feed_rows)):
-            forces, remainders = solve([free[i] + feed_k[i] for i in range(f)])
+            forces = solve([free[i] + feed_k[i] for i in range(f)], remainders)
             u_k = [eta_k[i] - remainders[i] / k_h for i in range(f)]
             vector[n:] = u_k
             if k == last:
@@ -304,14 +317,16 @@ class HertzForceModel:
 
 def _contact_solver(k_h, q0, delta_0, coefficient, coupling):
     """
-    Return solve(y_free) -> (Q - Q0, r) per wheel: the compressions of one internal step.
+    Return solve(y_free, r) -> Q - Q0 per wheel: the compressions of one internal step.
 
-    Per wheel a Newton iteration on k_H s + E_ii r(s) = y_free - sum_(j != i) E_ij r_j, from
-    the linear answer s = y_free / k_H, the other wheels' r taken from the previous pass
-    (Jacobi). The off-diagonal E_ij are 1e-7 of E_ii, so one pass is enough unless the
-    remainders moved so much that the coupling could shift a compression by more than the
-    tolerance (a lift-off): then the pass is repeated. Plain floats, written out (four scalars:
-    numpy's per-call cost would dominate).
+    Per wheel a Newton iteration on F(s) = k_H s + E_ii r(s) - (y_free - sum_(j != i) E_ij r_j)
+    = 0, started from the previous step's remainder r (updated in place), the other wheels'
+    r taken from the previous pass (Jacobi). F is increasing and convex, so Newton converges
+    monotonically; it stops when the error left after a step, (F'' / 2 F') step^2, is below
+    :data:`NEWTON_TOLERANCE_M`. The off-diagonal E_ij are 1e-7 of E_ii, so one pass is enough
+    unless the remainders moved so much that the coupling could shift a compression by more
+    than the tolerance (a lift-off or a landing): then the pass is repeated. Plain floats,
+    written out: for four scalars numpy's per-call cost would dominate.
     """
     wheels = range(len(coupling))
     diagonal = [coupling[i][i] for i in wheels]
@@ -321,45 +336,44 @@ def _contact_solver(k_h, q0, delta_0, coefficient, coupling):
         k_h * (1.0 - max(diagonal)))
     tolerance = NEWTON_TOLERANCE_M
     sqrt = math.sqrt
+    curvature = 0.75 * coefficient  # d2Q/d delta2 = curvature / sqrt(delta)
 
-    def newton(s, target, weight):
-        """Solve k_H s + weight r(s) = target by Newton from s: (s, Q - Q0, r)."""
-        for _ in range(NEWTON_MAX_ITERATIONS):
-            delta = delta_0 + s
-            if delta > 0.0:
-                root = sqrt(delta)
-                force, slope = coefficient * delta * root, 1.5 * coefficient * root
-            else:
-                force, slope = 0.0, 0.0
-            step = (k_h * s + weight * (force - q0 - k_h * s) - target) / (
-                k_h + weight * (slope - k_h))
-            s -= step
-            if abs(step) <= tolerance:
-                delta = delta_0 + s
-                force = coefficient * delta * sqrt(delta) if delta > 0.0 else 0.0
-                return s, force - q0, force - q0 - k_h * s
-        raise EngineError(f'the Hertz contact solve did not converge in {NEWTON_MAX_ITERATIONS} '
-                          f'iterations (last change {step!r} m)')
-
-    def remainder(s):
-        delta = delta_0 + s
-        force = coefficient * delta * sqrt(delta) if delta > 0.0 else 0.0
-        return force - q0 - k_h * s
-
-    def solve(free):
-        s = [y / k_h for y in free]
-        r = [remainder(value) for value in s]
-        forces = [0.0] * len(s)
+    def solve(free, r):
+        forces = [0.0] * len(free)
         for _ in range(NEWTON_MAX_ITERATIONS):
             previous = r[:]
+            moved = 0.0
             for i in wheels:
                 target = free[i]
                 for j, weight in off[i]:
                     target -= weight * previous[j]
-                s[i], forces[i], r[i] = newton(s[i], target, diagonal[i])
-            moved = max(abs(a - b) for a, b in zip(r, previous))
+                weight = diagonal[i]
+                s = (target - weight * previous[i]) / k_h
+                for _ in range(NEWTON_MAX_ITERATIONS):
+                    delta = delta_0 + s
+                    if delta > 0.0:
+                        root = sqrt(delta)
+                        force = coefficient * delta * root
+                        slope = k_h + weight * (1.5 * coefficient * root - k_h)
+                        step = (k_h * s + weight * (force - q0 - k_h * s) - target) / slope
+                        left = weight * curvature / root / (2.0 * slope) * step * step
+                    else:  # off the rail: F is linear, Newton is exact
+                        slope = k_h - weight * k_h
+                        step = (k_h * s - weight * (q0 + k_h * s) - target) / slope
+                        left = 0.0 if delta_0 + s - step <= 0.0 else abs(step)
+                    s -= step
+                    if left <= tolerance:
+                        break
+                else:
+                    raise EngineError(f'the Hertz contact solve did not converge in '
+                                      f'{NEWTON_MAX_ITERATIONS} iterations')
+                delta = delta_0 + s
+                force = coefficient * delta * sqrt(delta) if delta > 0.0 else 0.0
+                forces[i] = force - q0
+                r[i] = force - q0 - k_h * s
+                moved = max(moved, abs(r[i] - previous[i]))
             if moved * off_gain <= tolerance:
-                return forces, r
+                return forces
         raise EngineError('the Hertz contact solve did not converge between the wheels')
 
     return solve
