@@ -44,8 +44,21 @@ CONTACT_LAWS = ('linear', 'hertz')
 #: Newton stops when no wheel's compression changed by more than this [m] (k_H times it is
 #: 1.5e-5 N: far below any force the model resolves, far above round-off of delta ~ 1e-4 m).
 NEWTON_TOLERANCE_M = 1e-14
-#: Iterations after which the Newton iteration is declared failed (it takes 2-6).
+#: Iterations after which the Newton iteration is declared failed (it takes 1-3).
 NEWTON_MAX_ITERATIONS = 50
+#: While a wheel's total force is outside this band of Q0 (or the wheel is off the rail), the
+#: next internal step is taken as :data:`REFINE_FACTOR` finer steps: a landing is an impact
+#: on the stiffening contact, over in a millisecond, which 5 kHz steps cannot follow (the
+#: landing peak of a 20 mrad dipped joint at 200 km/h is 9.5 % low with 5 substeps and no
+#: refinement, 0.1 % with 20). Inside the band (any ORE track) the steps are never refined.
+REFINE_BAND = (0.5, 2.0)
+#: Refinement goes on this long after the forces came back into the band [s]: a wheel that
+#: landed rattles (the track mass bounces between wheel and foundation, contacts under a
+#: millisecond), and the landing instants, hence the sampled impact peaks, follow the whole
+#: sequence.
+REFINE_HOLD_S = 0.02
+#: Fine steps per internal step while refined.
+REFINE_FACTOR = 8
 
 
 def check_contact(contact):
@@ -149,22 +162,34 @@ class HertzForceModel:
         self.law = HertzLaw.from_params(params)
         self.continuous = output_state_space(params)
         self.discrete = discretise_bilinear(self.continuous, self.step_s)
-        d, n, f = self.discrete, self.n_states, N_FORCE_OUTPUTS
-        k_h = self.law.stiffness_n_per_m
-        #: D_f, the force rows' feed-through (4, 4), as rows of plain floats.
-        self._feed = d.d[:f, :f].tolist()
-        #: E = D_f / k_H + I: how the remainders move the forces (0.15 on the diagonal at 5 kHz).
-        self._coupling = (d.d[:f, :f] / k_h + np.eye(f)).tolist()
-        # One product per step, [x_k, u_k] @ W: x_{k+1} (n), C_f x_{k+1} (4), accelerations at
-        # step k (the non-force rows of C x_k + D u_k). Stored transposed (vector @ matrix).
-        stacked = np.vstack([np.hstack([d.a, d.b]),
-                             np.hstack([d.c[:f] @ d.a, d.c[:f] @ d.b]),
-                             np.hstack([d.c[f:], d.d[f:]])])
-        self._product_t = np.ascontiguousarray(stacked.T)
-        self._force_rows_t = np.ascontiguousarray(d.c[:f].T)
         law = self.law
-        self._solve = _contact_solver(k_h, law.static_load_n, law.static_compression_m,
-                                      law.coefficient_n_per_m15, self._coupling)
+        self._coarse = _Stepper(self.discrete, law)
+        self._fine = _Stepper(discretise_bilinear(self.continuous, self.step_s / REFINE_FACTOR),
+                              law)
+        a, b, c, d = self.continuous.a, self.continuous.b, self.continuous.c, self.continuous.d
+        n, f = self.n_states, N_FORCE_OUTPUTS
+        identity = np.eye(n)
+        h = self.step_s
+
+        def transposed(*blocks):
+            return np.ascontiguousarray(np.hstack(blocks).T)
+
+        # Conversions between the discrete states and the physical state xi = (q, q') of the
+        # trapezoidal rule, all as [x, u] @ matrix: xi = M^-1 (x_d + h/2 B u) with
+        # M = I - A h/2, and the discrete state of the next step x_d' = N xi + h/2 B u with
+        # N = I + A h/2 (for the coarse step h and the fine one h / REFINE_FACTOR).
+        inverse = np.linalg.inv(identity - 0.5 * h * a)
+        self._to_physical_t = transposed(inverse, inverse @ (0.5 * h * b))
+        self._to_coarse_t = transposed(identity + 0.5 * h * a, 0.5 * h * b)
+        h_fine = h / REFINE_FACTOR
+        self._to_fine_t = transposed(identity + 0.5 * h_fine * a, 0.5 * h_fine * b)
+        inverse_fine = np.linalg.inv(identity - 0.5 * h_fine * a)
+        self._fine_to_physical_t = transposed(inverse_fine, inverse_fine @ (0.5 * h_fine * b))
+        #: The accelerations of a physical state: rows C_a xi + D_a u.
+        self._accelerations_t = transposed(c[f:], d[f:])
+        self._hold_steps = int(math.ceil(REFINE_HOLD_S / h))
+        self._band = (law.static_load_n * (REFINE_BAND[0] - 1.0),
+                      law.static_load_n * (REFINE_BAND[1] - 1.0))
 
     @property
     def n_states(self):
@@ -186,16 +211,20 @@ class HertzForceModel:
         self._set_state(np.zeros(self.n_states), last_step=None)
 
     def _set_state(self, state, last_step):
-        """Set x_d (the state before the next internal step); ``last_step`` = (x_d, u) or None."""
+        """Set x_d (the state before the next internal step); ``last_step`` = (xi, u) or None."""
         #: The working vector [x_k, u_k] of the step product.
         self._vector = np.zeros(self.n_states + self.n_inputs)
         self._vector[:self.n_states] = state
         #: C_f x_k of the state, as plain floats.
-        self._free = (self._vector[:self.n_states] @ self._force_rows_t).tolist()
+        self._free = self._coarse.free_force(self._vector[:self.n_states])
         #: The remainders r of the last step [N]: the next step's Newton starts from them.
         self._remainders = [0.0] * self.n_inputs
-        #: (x_d, u) of the last internal step taken, or None.
+        #: (physical state xi, u) of the last internal step taken, or None.
         self._step_before = last_step
+        #: The last step taken, (discrete vector [x_d, u] or None, xi or None, u, eta), or None.
+        self._last = None
+        #: Internal steps still to refine after the forces came back into the band.
+        self._hold = 0
 
     def start_at_equilibrium(self, eta_m, eta_rate_mps=None):
         """
@@ -225,43 +254,22 @@ class HertzForceModel:
 
     def physical_state(self):
         """Continuous state (q, q') at the last step taken, or None before any step."""
-        if self._step_before is None:
-            return None
-        x_before, u_last = self._step_before
-        a, b = self.continuous.a, self.continuous.b
-        m = np.eye(self.n_states) - 0.5 * self.step_s * a
-        return np.linalg.solve(m, x_before + 0.5 * self.step_s * (b @ u_last))
+        return None if self._step_before is None else self._step_before[0].copy()
 
     def rebuild(self, params):
         """
         Switch to new parameters mid-run, continuing the physical trajectory.
 
-        As :meth:`.DiscreteForceModel.rebuild`: the last step is re-taken with the new model
-        from the physical state at that step, with the same (effective) input.
+        As :meth:`.DiscreteForceModel.rebuild`: the new model continues from the physical
+        state of the last step with the same (effective) input.
         """
-        last, physical = self._step_before, self.physical_state()
+        last = self._step_before
         self._build(params)
-        if physical is None:
+        if last is None:
             self.reset()
             return
-        u_last = last[1]
-        a, b = self.continuous.a, self.continuous.b
-        m = np.eye(self.n_states) - 0.5 * self.step_s * a
-        x_before = m @ physical - 0.5 * self.step_s * (b @ u_last)
-        d = self.discrete
-        self._set_state(d.a @ x_before + d.b @ u_last, last_step=(x_before, u_last))
-
-    def _feed_through(self, eta):
-        """D_f eta of every step [N], shape (n, 4): elementwise, the same bits in any batch."""
-        feed = self._feed
-        columns = [eta[:, j] for j in range(N_FORCE_OUTPUTS)]
-        rows = []
-        for i in range(N_FORCE_OUTPUTS):
-            total = columns[0] * feed[i][0]
-            for j in range(1, N_FORCE_OUTPUTS):
-                total = total + columns[j] * feed[i][j]
-            rows.append(total)
-        return np.stack(rows, axis=1)
+        xi, u_last = last
+        self._set_state(np.concatenate([xi, u_last]) @ self._to_coarse_t, last_step=last)
 
     def run(self, eta_m):
         """
@@ -291,28 +299,124 @@ class HertzForceModel:
         return outputs
 
     def _step_all(self, eta, outputs):
-        """The internal steps: a contact solve and one product each (a Python loop)."""
-        n, f, k_h, solve = self.n_states, N_FORCE_OUTPUTS, self.law.stiffness_n_per_m, self._solve
+        """
+        The internal steps: a contact solve and one product each (a Python loop).
+
+        A step whose forces leave :data:`REFINE_BAND` is taken again by
+        :meth:`_refined_step` from the step before, and so are the steps after it until
+        the forces have been back in the band for :data:`REFINE_HOLD_S`.
+        """
+        n, f, k_h = self.n_states, N_FORCE_OUTPUTS, self.law.stiffness_n_per_m
+        solve, product_t = self._coarse.solve, self._coarse.product_t
+        low, high = self._band
         eta_rows = eta.tolist()
-        feed_rows = self._feed_through(eta).tolist()
-        vector, product_t, free = self._vector, self._product_t, self._free
-        substeps, last, remainders = self.substeps, eta.shape[0] - 1, self._remainders
-        x_before = None
+        feed_rows = self._coarse.feed_through(eta).tolist()
+        vector, free = self._vector, self._free
+        substeps, remainders = self.substeps, self._remainders
         for k, (eta_k, feed_k) in enumerate(zip(eta_rows, feed_rows)):
-            forces = solve([free[i] + feed_k[i] for i in range(f)], remainders)
-            u_k = [eta_k[i] - remainders[i] / k_h for i in range(f)]
-            vector[n:] = u_k
-            if k == last:
-                x_before = vector[:n].copy()
-            result = vector @ product_t
-            vector[:n] = result[:n]
-            free = result[n:n + f].tolist()
+            refine = self._hold > 0
+            if not refine:
+                forces = solve([free[i] + feed_k[i] for i in range(f)], remainders)
+                # Leaving the band: this step is taken again, refined, from the last one.
+                refine = self._last is not None and not low <= min(forces) <= max(
+                    forces) <= high
+            if refine:
+                forces, u_k, xi, accelerations = self._refined_step(self._last, eta_k)
+                vector[:n] = np.concatenate([xi, u_k]) @ self._to_coarse_t
+                free = self._coarse.free_force(vector[:n])
+                self._last = (None, xi, u_k, eta_k)
+            else:
+                u_k = [eta_k[i] - remainders[i] / k_h for i in range(f)]
+                vector[n:] = u_k
+                self._last = (vector.copy(), None, u_k, eta_k)
+                result = vector @ product_t
+                vector[:n] = result[:n]
+                free = result[n:n + f].tolist()
+                accelerations = result[n + f:]
             if (k + 1) % substeps == 0:
                 row = outputs[k // substeps]
                 row[:f] = forces
-                row[f:] = result[n + f:]
+                row[f:] = accelerations
+            if not low <= min(forces) <= max(forces) <= high:
+                self._hold = self._hold_steps
+            elif self._hold:
+                self._hold -= 1
         self._free = free
-        self._step_before = (x_before, np.array(u_k))
+        xi, u_last, _ = self._physical(self._last)
+        self._step_before = (xi, np.array(u_last))
+
+    def _physical(self, last):
+        """(xi, u, eta) of a step recorded as (discrete vector or None, xi or None, u, eta)."""
+        vector, xi, u_last, eta_last = last
+        if xi is None:
+            xi = vector @ self._to_physical_t
+        return xi, u_last, eta_last
+
+    def _refined_step(self, last, eta_next):
+        """
+        Take the next internal step as REFINE_FACTOR fine steps of the trapezoidal rule.
+
+        From the physical state of the last step, with the input linear in time between the
+        two internal steps (the engine's convention). Returns (Q - Q0, u, xi, accelerations)
+        of the internal step reached.
+        """
+        xi, u_last, eta_last = self._physical(last)
+        fine, k_h, f = self._fine, self.law.stiffness_n_per_m, N_FORCE_OUTPUTS
+        n, remainders = self.n_states, self._remainders
+        vector = np.concatenate([np.concatenate([xi, u_last]) @ self._to_fine_t, u_last])
+        free = fine.free_force(vector[:n])
+        for j in range(1, REFINE_FACTOR + 1):
+            w = j / REFINE_FACTOR
+            eta_j = [eta_last[i] + w * (eta_next[i] - eta_last[i]) for i in range(f)]
+            feed = fine.feed
+            total = [free[i] + sum(feed[i][m] * eta_j[m] for m in range(f)) for i in range(f)]
+            forces = fine.solve(total, remainders)
+            u_j = [eta_j[i] - remainders[i] / k_h for i in range(f)]
+            vector[n:] = u_j
+            if j < REFINE_FACTOR:
+                result = vector @ fine.product_t
+                vector[:n] = result[:n]
+                free = result[n:n + f].tolist()
+        xi = vector @ self._fine_to_physical_t
+        accelerations = np.concatenate([xi, u_j]) @ self._accelerations_t
+        return forces, u_j, xi, accelerations
+
+
+class _Stepper:
+    """One Tustin discretisation of the model with its step product and contact solver."""
+
+    def __init__(self, discrete, law):
+        d, f = discrete, N_FORCE_OUTPUTS
+        k_h = law.stiffness_n_per_m
+        #: D_f, the force rows' feed-through (4, 4), as rows of plain floats.
+        self.feed = d.d[:f, :f].tolist()
+        #: E = D_f / k_H + I: how the remainders move the forces (0.15 on the diagonal at 5 kHz).
+        coupling = (d.d[:f, :f] / k_h + np.eye(f)).tolist()
+        # One product per step, [x_k, u_k] @ W: x_{k+1} (n), C_f x_{k+1} (4), accelerations at
+        # step k (the non-force rows of C x_k + D u_k). Stored transposed (vector @ matrix).
+        stacked = np.vstack([np.hstack([d.a, d.b]),
+                             np.hstack([d.c[:f] @ d.a, d.c[:f] @ d.b]),
+                             np.hstack([d.c[f:], d.d[f:]])])
+        self.product_t = np.ascontiguousarray(stacked.T)
+        self.force_rows_t = np.ascontiguousarray(d.c[:f].T)
+        self.solve = _contact_solver(k_h, law.static_load_n, law.static_compression_m,
+                                     law.coefficient_n_per_m15, coupling)
+
+    def free_force(self, state):
+        """C_f x of a discrete state [N], as plain floats."""
+        return (state @ self.force_rows_t).tolist()
+
+    def feed_through(self, eta):
+        """D_f eta of every step [N], shape (n, 4): elementwise, the same bits in any batch."""
+        feed = self.feed
+        columns = [eta[:, j] for j in range(N_FORCE_OUTPUTS)]
+        rows = []
+        for i in range(N_FORCE_OUTPUTS):
+            total = columns[0] * feed[i][0]
+            for j in range(1, N_FORCE_OUTPUTS):
+                total = total + columns[j] * feed[i][j]
+            rows.append(total)
+        return np.stack(rows, axis=1)
 
 
 def _contact_solver(k_h, q0, delta_0, coefficient, coupling):
