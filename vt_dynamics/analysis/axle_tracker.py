@@ -59,9 +59,9 @@ class AxleTracker:
         self.repeats = 0
         self.spectrum_resets = 0
         self.spectrum_error = ''
-        #: dQ below this counts as a loss of contact: -Q0 (the owner sets it; -inf = never).
+        #: dQ at or below this counts as a loss of contact: -Q0 (the owner sets it; -inf = never).
         self.contact_loss_threshold_n = -math.inf
-        #: Samples (whole life, across restarts) with dQ < contact_loss_threshold_n.
+        #: Samples (whole life, across restarts) with dQ <= contact_loss_threshold_n.
         self.contact_loss_samples = 0
         self._begin_run()
 
@@ -190,9 +190,10 @@ class AxleTracker:
         chunk_abs = max(chunk_max, -chunk_min)
         self.max_dq_n = max(self.max_dq_n, chunk_max)
         self.min_dq_n = min(self.min_dq_n, chunk_min)
-        # Samples where the linear model's wheel load Q0 + dQ is negative (see __init__).
+        # Samples without contact (see __init__): the linear model's wheel load Q0 + dQ is
+        # negative there, the Hertz law's exactly zero (dQ = -Q0), hence <=.
         self.contact_loss_samples += int(np.count_nonzero(
-            forces_n < self.contact_loss_threshold_n))
+            forces_n <= self.contact_loss_threshold_n))
         self.latest_stamp_ns = int(stamps_ns[-1])
         self._peaks.append((self.latest_stamp_ns, chunk_max, chunk_abs, chunk_min))
         horizon_ns = self.latest_stamp_ns - int(self.window_s * NANOSECONDS_PER_SECOND)

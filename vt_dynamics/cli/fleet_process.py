@@ -98,7 +98,7 @@ class FleetProgress:
 def _settings(args, params, limits):
     from vt_dynamics.fleet.batch import FleetSettings
     return FleetSettings(params=params, rate_hz=args.rate_hz, substeps=args.substeps,
-                         limits=limits, topic=args.topic,
+                         contact=args.contact, limits=limits, topic=args.topic,
                          storage=args.storage,
                          total_force_limit_n=args.total_force_limit_n,
                          dynamic_force_limit_n=args.dynamic_force_limit_n,

@@ -18,6 +18,7 @@ from vt_dynamics.io.bags import BagWriter, IRREGULARITY_TOPIC, STORAGES, write_i
 from vt_dynamics.io.processing import process_bag
 from vt_dynamics.model.engine import (check_substeps, DEFAULT_SUBSTEPS, InputLimits,
                                       rate_to_period_ns)
+from vt_dynamics.model.hertz_contact import CONTACT_LAWS
 from vt_dynamics.model.irregularity import write_profile_csv
 from vt_dynamics.model.parameters import VehicleTrackParameters
 from vt_dynamics.model.profile_source import build_profile, build_schedule, relative_stamps_ns
@@ -76,7 +77,7 @@ def _run_process(args):
     report = process_bag(args.in_bag, args.out_bag, params, rate_hz=args.rate_hz,
                          topic=args.topic, storage=args.storage, overwrite=args.overwrite,
                          csv_path=args.csv, limits=limits, progress=Progress('process'),
-                         substeps=args.substeps)
+                         substeps=args.substeps, contact=args.contact)
     elapsed = time.perf_counter() - started
     rejected = ', '.join(f'{kind} {count}' for kind, count in report.rejected.items()) or 'none'
     print(f'processed {report.samples} samples ({report.accepted} accepted; rejected/events: '
@@ -158,6 +159,9 @@ def register(subparsers):
     process.add_argument('--substeps', type=int, default=DEFAULT_SUBSTEPS,
                          help='model steps per output step (default %(default)s; the model '
                               'steps at rate-hz * substeps, outputs stay on the rate-hz grid)')
+    process.add_argument('--contact', choices=CONTACT_LAWS, default='linear',
+                         help="wheel/rail contact law: 'linear' (the paper's k_H) or 'hertz' "
+                         '(Q = C_H delta^1.5 with loss of contact; the node\'s contact)')
     process.add_argument('--csv', metavar='FILE.csv', help='also write a flat force table')
     process.add_argument('--overwrite', action='store_true',
                          help='replace existing outputs (many-bag form: redo every bag)')

@@ -67,6 +67,8 @@ class FleetSettings:
     total_force_limit_n: float = None
     dynamic_force_limit_n: float = None
     summary_only: bool = False
+    #: The contact law, ``'linear'`` or ``'hertz'`` (:mod:`vt_dynamics.model.hertz_contact`).
+    contact: str = 'linear'
 
     def digest(self):
         """Return the first 16 hex digits of the SHA-256 of the settings and the version."""
@@ -76,6 +78,8 @@ class FleetSettings:
                     'total_force_limit_n': self.total_force_limit_n,
                     'dynamic_force_limit_n': self.dynamic_force_limit_n,
                     'version': __version__}
+        if self.contact != 'linear':  # the linear law's digests stay those of earlier runs
+            settings['contact'] = self.contact
         text = json.dumps(settings, sort_keys=True, default=repr)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -167,7 +171,7 @@ def process_one(task):
         out_bag = None if settings.summary_only else task.force_bag
         result = run_bag(task.input, out_bag, settings.params, settings.rate_hz, settings.topic,
                          settings.storage, overwrite=True, limits=settings.limits,
-                         substeps=settings.substeps)
+                         substeps=settings.substeps, contact=settings.contact)
         limits = default_limits(settings.total_force_limit_n, settings.dynamic_force_limit_n)
         bag_row, km_rows = summarise(result, settings.params, limits)
         record = {'schema': RECORD_SCHEMA, 'bag': task.name, 'input': task.input,

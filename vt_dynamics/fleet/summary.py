@@ -42,7 +42,7 @@ NUMBER_COLUMNS = (
     ('over_total_limit_samples', '-', 'axle force samples with Q0 + Delta Q above the limit'),
     ('over_dynamic_limit_samples', '-',
      'axle force samples with |Delta Q| above the dynamic limit (empty: no limit set)'),
-    ('unloaded_samples', '-', 'axle force samples with Q0 + Delta Q < 0 (lift-off)'),
+    ('unloaded_samples', '-', 'axle force samples with Q0 + Delta Q <= 0 (lift-off)'),
 ) + tuple((f'rejected_{kind}', '-', f'input samples rejected as {kind}')
           for kind in REJECTION_KINDS) + tuple(
     (f'{kind}s', '-', 'gaps in the input (each starts a re-synchronisation)')
@@ -114,7 +114,8 @@ def _force_stats(q0, forces, limits):
                                                              > limits.total.value))
     stats['over_dynamic_limit_samples'] = None if limits.dynamic is None else int(
         np.count_nonzero(np.abs(all_forces) > limits.dynamic.value))
-    stats['unloaded_samples'] = int(np.count_nonzero(q0 + all_forces < 0.0))
+    # No contact: negative under the linear law, exactly zero under the Hertz law.
+    stats['unloaded_samples'] = int(np.count_nonzero(q0 + all_forces <= 0.0))
     return stats
 
 

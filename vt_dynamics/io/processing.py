@@ -80,7 +80,7 @@ class ProcessReport:
 
 
 def compute_outputs(stamps_ns, chainage_m, z_up_m, params, rate_hz=1000.0, limits=None,
-                    progress=None, events=None, substeps=DEFAULT_SUBSTEPS):
+                    progress=None, events=None, substeps=DEFAULT_SUBSTEPS, *, contact='linear'):
     """
     Run the streaming engine over a whole recorded profile: forces and carbody accelerations.
 
@@ -104,6 +104,8 @@ def compute_outputs(stamps_ns, chainage_m, z_up_m, params, rate_hz=1000.0, limit
         appended to it, in order (the summary tables place them by chainage).
     substeps : int
         Model steps per output step (the node's ``substeps``).
+    contact : str
+        The contact law, ``'linear'`` or ``'hertz'`` (the node's ``contact``).
 
     Returns
     -------
@@ -120,7 +122,7 @@ def compute_outputs(stamps_ns, chainage_m, z_up_m, params, rate_hz=1000.0, limit
     """
     engine = StreamingEngine(params, rate_hz=rate_hz,
                              limits=limits if limits is not None else InputLimits(),
-                             substeps=substeps)
+                             substeps=substeps, contact=contact)
     out_stamps, out_forces, out_accelerations = [], [], []
     total = len(stamps_ns)
     started = time.perf_counter()
@@ -141,7 +143,7 @@ def compute_outputs(stamps_ns, chainage_m, z_up_m, params, rate_hz=1000.0, limit
 
 
 def compute_forces(stamps_ns, chainage_m, z_up_m, params, rate_hz=1000.0, limits=None,
-                   progress=None, events=None, substeps=DEFAULT_SUBSTEPS):
+                   progress=None, events=None, substeps=DEFAULT_SUBSTEPS, *, contact='linear'):
     """
     Run the streaming engine over a whole recorded profile: :func:`compute_outputs`, forces only.
 
@@ -151,7 +153,8 @@ def compute_forces(stamps_ns, chainage_m, z_up_m, params, rate_hz=1000.0, limits
 
     """
     stamps, forces, _, engine = compute_outputs(stamps_ns, chainage_m, z_up_m, params, rate_hz,
-                                                limits, progress, events, substeps)
+                                                limits, progress, events, substeps,
+                                                contact=contact)
     return stamps, forces, engine
 
 
@@ -173,7 +176,7 @@ class BagResult:
 
 def run_bag(in_bag, out_bag, params, rate_hz=1000.0, topic=IRREGULARITY_TOPIC,
             storage='mcap', overwrite=False, csv_path=None, limits=None, progress=None,
-            substeps=DEFAULT_SUBSTEPS):
+            substeps=DEFAULT_SUBSTEPS, *, contact='linear'):
     """
     Do what :func:`process_bag` does and return the arrays too; ``out_bag=None`` writes no bag.
 
@@ -193,7 +196,8 @@ def run_bag(in_bag, out_bag, params, rate_hz=1000.0, topic=IRREGULARITY_TOPIC,
     stamps, chainage, z_up = decode_irregularity(in_bag, topic, raw_input[1])
     events = []
     forces_stamps, forces, accelerations, engine = compute_outputs(
-        stamps, chainage, z_up, params, rate_hz, limits, progress, events, substeps)
+        stamps, chainage, z_up, params, rate_hz, limits, progress, events, substeps,
+        contact=contact)
     if out_bag is not None:
         write_force_bag(raw_input, out_bag, forces_stamps, forces, accelerations, topic, storage,
                         overwrite)
@@ -212,7 +216,7 @@ def run_bag(in_bag, out_bag, params, rate_hz=1000.0, topic=IRREGULARITY_TOPIC,
 
 def process_bag(in_bag, out_bag, params, rate_hz=1000.0, topic=IRREGULARITY_TOPIC,
                 storage='mcap', overwrite=False, csv_path=None, limits=None, progress=None,
-                substeps=DEFAULT_SUBSTEPS):
+                substeps=DEFAULT_SUBSTEPS, *, contact='linear'):
     """
     Read irregularity samples from ``in_bag``, compute forces, write ``out_bag`` (and a CSV).
 
@@ -227,7 +231,7 @@ def process_bag(in_bag, out_bag, params, rate_hz=1000.0, topic=IRREGULARITY_TOPI
 
     """
     return run_bag(in_bag, Path(out_bag), params, rate_hz, topic, storage, overwrite, csv_path,
-                   limits, progress, substeps).report
+                   limits, progress, substeps, contact=contact).report
 
 
 def write_force_bag(in_bag, out_bag, forces_stamps, forces, accelerations,

@@ -68,6 +68,17 @@ def check_contact(contact):
     return contact
 
 
+def contact_loss_mask(forces_n, static_load_n, contact):
+    """
+    Return where a wheel has lost contact: dQ [N] (array) of the law ``contact``.
+
+    Linear law: Q0 + dQ < 0 (a pull the contact cannot give: the model is outside its validity
+    there). Hertz law: Q0 + dQ <= 0, i.e. exactly zero (the law gives dQ = -Q0 off the rail).
+    """
+    total = static_load_n + np.asarray(forces_n)
+    return total < 0.0 if contact == 'linear' else total <= 0.0
+
+
 def quasi_static_state(continuous, eta_m, eta_rate_mps=None):
     """
     Return the physical state (q, q') of the linear model's quasi-static start.

@@ -34,6 +34,7 @@ from vt_dynamics import contract
 from vt_dynamics.io.cdr import AccelTemplate, CdrError, decode_point_stamped
 from vt_dynamics.io.cdr import encode_acceleration_batch, encode_force_batch, WrenchTemplate
 from vt_dynamics.model.engine import DEFAULT_SUBSTEPS, MAX_SUBSTEPS, StreamingEngine
+from vt_dynamics.model.hertz_contact import contact_loss_mask
 from vt_dynamics.model.engine import INPUT_LOST, InputLimits, REJECTION_KINDS, RESYNC_KINDS
 from vt_dynamics.model.parameters import ParameterError
 from vt_dynamics.nodes.options import declare_options, Option
@@ -84,6 +85,9 @@ _OPTIONS = {
         DEFAULT_SUBSTEPS, 'model steps per output step (the model steps at rate_hz * substeps; '
         'outputs stay on the rate_hz grid); must divide the period into whole ns',
         value_range=(1, MAX_SUBSTEPS)),
+    'contact': Option(
+        'linear', "wheel/rail contact law: 'linear' (the paper's linearised k_H) or 'hertz' "
+        '(Q = C_H delta^1.5 with loss of contact; C_H gives k_H at the static load)'),
     'max_irregularity_m': Option(0.1, 'largest accepted |z| of an input sample [m]', unit='m'),
     'max_speed_mps': Option(
         120.0, 'largest accepted implied speed between samples [m/s]', unit='m/s'),
@@ -138,10 +142,11 @@ class DynamicsNode(Node):
             max_speed_mps=option('max_speed_mps'), max_gap_m=option('max_gap_m'),
             max_gap_s=option('max_gap_s'))
         self.engine = StreamingEngine(params, rate_hz=option('rate_hz'), limits=limits,
-                                      substeps=option('substeps'))
-        # Q0 + dQ < 0: the wheel would lift off, which the linear model cannot represent.
-        self._contact_loss_threshold_n = -float(params.static_wheel_load_n)
-        #: Output samples (axle-steps) with Q0 + dQ < 0, and those already reported.
+                                      substeps=option('substeps'), contact=option('contact'))
+        # Linear law: Q0 + dQ < 0, a lift-off the model cannot represent; Hertz law: Q0 + dQ
+        # = 0, a wheel really off the rail (hertz_contact.contact_loss_mask).
+        self._static_load_n = float(params.static_wheel_load_n)
+        #: Output samples (axle-steps) without contact, and those already reported.
         self.contact_loss_samples = 0
         self._contact_loss_reported = 0
         self.decimation = option('publish_decimation')
@@ -207,7 +212,8 @@ class DynamicsNode(Node):
         self.get_logger().info(
             f'{contract.READY_LOG}{INPUT_TOPIC} -> {OUTPUT_TOPICS[0]}..4, '
             f'{contract.ACCELERATION_TOPIC_FAMILY} at '
-            f'{self.engine.rate_hz:g} Hz ({self.engine.substeps} substeps) '
+            f'{self.engine.rate_hz:g} Hz ({self.engine.substeps} substeps, '
+            f'{self.engine.contact} contact) '
             f'(decimation {self.decimation}), static wheel load {params.static_wheel_load_n:.1f}'
             f' N, damping ratios {params.primary_damping_ratio:.4g} / '
             f'{params.secondary_damping_ratio:.4g}')
@@ -321,8 +327,8 @@ class DynamicsNode(Node):
             self.get_logger().error(
                 'non-finite wheel force computed: engine reset (state_fault)')
             return
-        self.contact_loss_samples += int(np.count_nonzero(
-            forces < self._contact_loss_threshold_n))
+        self.contact_loss_samples += int(np.count_nonzero(contact_loss_mask(
+            forces, self._static_load_n, self.engine.contact)))
         self._publish(output.stamps_ns.tolist(), forces.tolist(), accelerations.tolist())
 
     def _publish(self, stamps, forces, accelerations):
@@ -473,8 +479,11 @@ class DynamicsNode(Node):
             reasons.append('rejected ' + ', '.join(f'{n} {kind}' for kind, n in rejected.items()))
         if self.contact_loss_samples > self._contact_loss_reported:
             new_samples = self.contact_loss_samples - self._contact_loss_reported
-            reasons.append(f'wheel unloaded: {new_samples} axle-steps with Q0 + dQ < 0 (the '
-                           'linear model is outside its validity there)')
+            reasons.append(
+                f'wheel unloaded: {new_samples} axle-steps with Q0 + dQ < 0 (the linear model '
+                "is outside its validity there: contact 'hertz' models it)"
+                if self.engine.contact == 'linear' else
+                f'wheel off the rail: {new_samples} axle-steps with no contact force (Hertz law)')
             self._contact_loss_reported = self.contact_loss_samples
         if self._last_input_monotonic_s is None:
             reasons.append('no input yet')

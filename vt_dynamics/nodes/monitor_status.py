@@ -75,10 +75,13 @@ class MonitorStatus:
             if level == OK:
                 message = 'within limits'
             window_min_dq = tracker.window_min_dq_n
-            if q0 + window_min_dq < 0.0:
-                # Lift-off in the window: the linear contact model is outside its validity.
+            if q0 + window_min_dq <= 0.0:
+                # Lift-off in the window: below zero the linear contact model is outside its
+                # validity; exactly zero is the Hertz law's wheel off the rail.
                 unloaded = (f'wheel unloaded: min Q0 + dQ = {q0 + window_min_dq:.0f} N < 0 '
-                            '(the linear model is outside its validity)')
+                            '(the linear model is outside its validity)'
+                            if q0 + window_min_dq < 0.0 else
+                            'wheel off the rail: Q0 + dQ = 0 N (Hertz contact)')
                 message = unloaded if level == OK else f'{message}; {unloaded}'
                 level = max(level, WARN)
         values = {
