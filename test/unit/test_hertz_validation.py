@@ -32,13 +32,13 @@ def error(value, reference):
 
 @pytest.fixture(scope='module')
 def joint():
-    """The dipped joint through both laws and Radau (about 20 s)."""
+    """Run the dipped joint through both laws and Radau (about 20 s)."""
     return compare_case(PARAMS, 'joint')
 
 
 @pytest.fixture(scope='module')
 def flat():
-    """The wheel flat through both laws and Radau (about 10 s)."""
+    """Run the wheel flat through both laws and Radau (about 10 s)."""
     return compare_case(PARAMS, 'flat')
 
 

@@ -161,7 +161,7 @@ def register(subparsers):
                               'steps at rate-hz * substeps, outputs stay on the rate-hz grid)')
     process.add_argument('--contact', choices=CONTACT_LAWS, default='linear',
                          help="wheel/rail contact law: 'linear' (the paper's k_H) or 'hertz' "
-                         '(Q = C_H delta^1.5 with loss of contact; the node\'s contact)')
+                         "(Q = C_H delta^1.5 with loss of contact; the node's contact)")
     process.add_argument('--csv', metavar='FILE.csv', help='also write a flat force table')
     process.add_argument('--overwrite', action='store_true',
                          help='replace existing outputs (many-bag form: redo every bag)')

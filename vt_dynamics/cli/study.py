@@ -6,6 +6,7 @@ every number the paper states in Section 4); ``modes`` prints the natural freque
 ``sigma`` evaluates the RMS dynamic wheel forces (43) at one speed.
 """
 
+import dataclasses
 import io
 import json
 import math
@@ -18,6 +19,7 @@ from vt_dynamics.cli.main import CliError
 from vt_dynamics.files import atomic_write
 from vt_dynamics.model.frequency import (best_primary_damping, DEFAULT_FREQUENCY_POINTS,
                                          sigma_q)
+from vt_dynamics.model.hertz_report import hertz_cases, hertz_csv_rows
 from vt_dynamics.model.modes import modal_analysis
 from vt_dynamics.model.ore import track_level
 from vt_dynamics.model.p2_report import p2_csv_rows
@@ -153,6 +155,8 @@ def run_study_command(args):
                            crossing_scan=12, progress=progress)
     else:
         result = run_study(params, track, n_points, PAPER_DAMPING_GRID, progress=progress)
+        # The Hertz contact cases (issue 23): Radau through lift-offs, about a minute.
+        result = dataclasses.replace(result, hertz=hertz_cases(params, progress))
     progress('comparing with the paper')
     files = study_files(result)
     progress('rendering figures')
@@ -230,6 +234,8 @@ def study_files(result):
         crossing_rows)
     if result.p2 is not None:
         files['p2_dipped_joint.csv'] = _csv(*p2_csv_rows(result.p2))
+    if result.hertz is not None:
+        files['hertz_contact.csv'] = _csv(*hertz_csv_rows(result.hertz))
     files['comparison.md'] = comparison_markdown(result).encode('utf-8')
     return files
 

@@ -35,8 +35,8 @@ import math
 
 import numpy as np
 
-from .force_model import DEFAULT_BLOCK_STEPS, N_FORCE_OUTPUTS, output_state_space
 from .force_model import check_substeps, EngineError
+from .force_model import DEFAULT_BLOCK_STEPS, N_FORCE_OUTPUTS, output_state_space
 from .state_space import discretise_bilinear
 
 #: The contact laws of the engine: the paper's linearised spring (default) and Hertz's.
@@ -311,7 +311,7 @@ class HertzForceModel:
 
     def _step_all(self, eta, outputs):
         """
-        The internal steps: a contact solve and one product each (a Python loop).
+        Take the internal steps: a contact solve and one product each (a Python loop).
 
         A step whose forces leave :data:`REFINE_BAND` is taken again by
         :meth:`_refined_step` from the step before, and so are the steps after it until

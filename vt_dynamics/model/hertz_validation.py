@@ -160,7 +160,7 @@ def run_engine(params, case, contact, substeps=None):
 
 
 def _contact_rhs(params):
-    """(A, B, C_f, law): the continuous model's matrices and the law of the reference."""
+    """Return (A, B, C_f, D_f, law): the continuous model's matrices and the law."""
     system = output_state_space(params)
     return (system.a, system.b, system.c[:N_FORCE_OUTPUTS], system.d[:N_FORCE_OUTPUTS],
             HertzLaw.from_params(params))
@@ -178,7 +178,7 @@ def radau_reference(params, run, rtol=1e-9):
 
     """
     a, b, c_f, d_f, law = _contact_rhs(params)
-    k_h, q0, delta_0 = law.stiffness_n_per_m, law.static_load_n, law.static_compression_m
+    k_h, delta_0 = law.stiffness_n_per_m, law.static_compression_m
     times, inputs = run.input_times_s, run.inputs_m
     state = quasi_static_state(output_state_space(params), *run.start)
     out_index = np.arange(run.substeps - 1, times.size, run.substeps)

@@ -11,6 +11,7 @@ import math
 import numpy as np
 
 from vt_dynamics.model.frequency import DEFAULT_DAMPING_BOUNDS, sigma_q
+from vt_dynamics.model.hertz_report import hertz_markdown
 from vt_dynamics.model.ore import ore_band_variance, track_level
 from vt_dynamics.model.p2_report import p2_markdown
 from vt_dynamics.model.study import kmh_to_mps, STUDIED_AXLE
@@ -132,6 +133,8 @@ def comparison_markdown(result):
               for claim, finding, ok in trend_findings(result)]
     if result.p2 is not None:
         lines += ['', p2_markdown(result.p2).rstrip()]
+    if result.hertz is not None:
+        lines += ['', hertz_markdown(result.hertz, result.params).rstrip()]
     lines.append('')
     return '\n'.join(lines)
 

@@ -116,6 +116,8 @@ class StudyResult:
     crossings: dict
     #: The dipped joint's P2 (:class:`.p2_report.P2Case`), or None when not computed.
     p2: object = None
+    #: The Hertz contact cases (:func:`.hertz_report.hertz_cases`), or None when not computed.
+    hertz: object = None
 
     def figure_curves(self, figure):
         """Return the curves of one figure, in the paper's order."""

@@ -34,8 +34,8 @@ from vt_dynamics import contract
 from vt_dynamics.io.cdr import AccelTemplate, CdrError, decode_point_stamped
 from vt_dynamics.io.cdr import encode_acceleration_batch, encode_force_batch, WrenchTemplate
 from vt_dynamics.model.engine import DEFAULT_SUBSTEPS, MAX_SUBSTEPS, StreamingEngine
-from vt_dynamics.model.hertz_contact import contact_loss_mask
 from vt_dynamics.model.engine import INPUT_LOST, InputLimits, REJECTION_KINDS, RESYNC_KINDS
+from vt_dynamics.model.hertz_contact import contact_loss_mask
 from vt_dynamics.model.parameters import ParameterError
 from vt_dynamics.nodes.options import declare_options, Option
 from vt_dynamics.nodes.rate_diagnostics import InputRateDiagnostics, RATE_OPTIONS
