@@ -13,8 +13,9 @@ The engine runs as the node calls it (one ``push_sample`` per sample, 1 kHz outp
 substeps). Its model inputs eta_j at every internal step are recorded, and the reference
 integrates the same continuous model (:func:`.force_model.output_state_space`, the same Hertz
 law) with the same input: piecewise linear in time between the internal steps, which is the
-input the trapezoidal rule integrates. ``scipy.integrate.solve_ivp`` (Radau, rtol 1e-9) restarts
-at every internal step (no step straddles a kink of the input) and at every contact event
+input the trapezoidal rule integrates. ``scipy.integrate.solve_ivp`` (Radau, rtol 1e-9; 1e-7
+on the ORE track) restarts wherever the input's slope changes (no step straddles a kink of
+the input) and at every contact event
 (a wheel leaving or landing on the rail, located by ``events``), so no step straddles the
 kink of the law either. It starts from the engine's own first state.
 """
@@ -70,6 +71,10 @@ class HertzCase:
     length_m: float
     #: Chainage of the defect [m] (None: a random track; the window is then the whole run).
     defect_m: float = None
+    #: Relative tolerance of Radau: 1e-9 through lift-offs (the events' instants); 1e-7 on the
+    #: ORE track, where 1e-9 moves no force by more than 4e-4 N (40 m measured) at twice the
+    #: cost.
+    rtol: float = 1e-9
 
 
 def hertz_case(name, shortened=False):
@@ -83,7 +88,7 @@ def hertz_case(name, shortened=False):
         length = 300.0 if shortened else 1000.0
         track = synthesise_ore_profile(length + 50.0, seed=7)
         return HertzCase('ore', 'ORE low-level track (B 176, A = 4.032e-7 m rad)',
-                         track.evaluate, 250.0, 0.25, length)
+                         track.evaluate, 250.0, 0.25, length, rtol=1e-7)
     if name == 'joint':
         alpha = 0.01
         return HertzCase('joint', f'dipped joint (V, 2 alpha = {2e3 * alpha:g} mrad, 2 m long)',
@@ -303,7 +308,7 @@ def figures(stamps_ns, forces_n, static_load_n, rate_hz=OUTPUT_RATE_HZ, wheel=0)
     return LawFigures(float(np.sqrt(np.mean(dq * dq))), lost.size / rate_hz, peak)
 
 
-def compare_case(params, name, shortened=False, rtol=1e-9, substeps=None):
+def compare_case(params, name, shortened=False, rtol=None, substeps=None):
     """
     Run a case through both laws and the reference.
 
@@ -320,7 +325,7 @@ def compare_case(params, name, shortened=False, rtol=1e-9, substeps=None):
     linear = run_engine(params, case, 'linear', substeps)
     if not np.array_equal(hertz.stamps_ns, linear.stamps_ns):
         raise RuntimeError('the two laws gave different output instants')
-    reference, intervals = radau_reference(params, hertz, rtol)
+    reference, intervals = radau_reference(params, hertz, case.rtol if rtol is None else rtol)
     q0 = float(params.static_wheel_load_n)
     return {'case': case, 'linear': figures(linear.stamps_ns, linear.forces_n, q0),
             'hertz': figures(hertz.stamps_ns, hertz.forces_n, q0),
