@@ -113,3 +113,14 @@ def test_hertz_model_refuses_a_wrong_input_shape():
     with pytest.raises(ValueError, match='eta_m must have shape'):
         model.run(np.zeros((7, 4)))
     assert model.run(np.zeros((0, 4))).shape == (0, 7)
+
+
+def test_fleet_summary_counts_hertz_lift_off_as_unloaded():
+    """Under the Hertz law a lift-off is Q0 + dQ = 0 exactly; the summary counts it."""
+    from vt_dynamics.fleet.summary import _force_stats, default_limits
+    stamps, chainage, z = joint_run()
+    forces = StreamingEngine(PARAMS, contact='hertz').push(stamps, chainage, z).forces_n
+    q0 = PARAMS.static_wheel_load_n
+    stats = _force_stats(q0, [forces[:, j] for j in range(4)], default_limits())
+    assert stats['min_total_force_n'] == 0.0
+    assert stats['unloaded_samples'] == int(np.count_nonzero(q0 + forces == 0.0)) > 0

@@ -26,8 +26,14 @@ the force of the step's physical state is the Hertz force of its compression: th
 trapezoidal rule of the nonlinear system (A-stable, second order). The four equations are
 coupled only through the 4 x 4 feed-through of the discrete model, whose off-diagonal terms
 are 1e-7 of the diagonal; each wheel's scalar equation is monotone and convex, so a Newton
-iteration per wheel, Gauss-Seidel over the four, converges from the linear answer in a few
-iterations (two for small motions).
+iteration per wheel (Jacobi over the four) converges from the last step's remainder in one or
+two iterations.
+
+Around a lift-off the force changes within a fraction of a millisecond: a step whose forces
+leave :data:`REFINE_BAND` is taken again as :data:`REFINE_FACTOR` finer trapezoidal steps, and
+so are the steps after it for :data:`REFINE_HOLD_S` (the input linear in time between internal
+steps, the convention the trapezoidal rule integrates). On a track that keeps the forces in
+the band (any ORE track) no step is refined.
 """
 
 from dataclasses import dataclass
