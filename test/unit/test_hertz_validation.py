@@ -7,7 +7,7 @@ engine's own inputs (:mod:`vt_dynamics.model.hertz_validation`). Figures are the
 at the output instants: the contact-loss duration (samples with no contact force times 1 ms)
 and the largest total force after the first of them (the landing impact).
 
-- ORE low at 250 km/h: no lift-off; the two laws within 1 % in force RMS, Hertz within 1 % of
+- ORE low at 250 km/h (120 m here, 300 m on the validation page): no lift-off; the two laws within 1 % in force RMS, Hertz within 1 % of
   Radau (the linear law is right here, so both pass).
 - A dipped joint (2 alpha = 20 mrad, 200 km/h) and a 50 mm wheel flat at 100 km/h: the Hertz
   law within 5 % in the loss duration and 3 % in the landing peak; the linear law, whose spring
@@ -43,7 +43,8 @@ def flat():
 
 
 def test_ore_track_both_laws_agree_and_hertz_matches_radau():
-    case = compare_case(PARAMS, 'ore', shortened=True)
+    # 120 m (1.7 s) here, 300 m on the validation page: Radau restarts every 0.2 ms.
+    case = compare_case(PARAMS, 'ore', length_m=120.0)
     hertz, linear, reference = case['hertz_n'], case['linear_n'], case['reference_n']
     rms = [np.sqrt(np.mean(forces ** 2, axis=0)) for forces in (hertz, linear, reference)]
     assert np.all(rms[2] > 1000.0)

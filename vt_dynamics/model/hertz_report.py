@@ -60,7 +60,8 @@ def hertz_markdown(results, params):
         f'k_H = {law.stiffness_n_per_m * 1e-9:g} GN/m (the same tangent stiffness at the static '
         'load). Each case runs through the engine as the node calls it (one sample per call, '
         '1 kHz output, default substeps) under both laws; the reference is a Radau '
-        'integration (`solve_ivp`, rtol 1e-9) of the same continuous model under the Hertz law '
+        'integration (`solve_ivp`, rtol 1e-9; 1e-7 on the ORE track) of the same continuous '
+        'model under the Hertz law '
         "with the engine's own inputs, piecewise linear between its internal steps, restarted "
         'at every kink of the input and at every contact event (a wheel leaving or landing, '
         'located by `events`). Figures of the leading wheel at the output instants: the '

@@ -20,6 +20,7 @@ the input) and at every contact event
 kink of the law either. It starts from the engine's own first state.
 """
 
+import dataclasses
 from dataclasses import dataclass
 import functools
 import math
@@ -308,9 +309,9 @@ def figures(stamps_ns, forces_n, static_load_n, rate_hz=OUTPUT_RATE_HZ, wheel=0)
     return LawFigures(float(np.sqrt(np.mean(dq * dq))), lost.size / rate_hz, peak)
 
 
-def compare_case(params, name, shortened=False, rtol=None, substeps=None):
+def compare_case(params, name, shortened=False, rtol=None, substeps=None, length_m=None):
     """
-    Run a case through both laws and the reference.
+    Run a case through both laws and the reference (``length_m``: cut the run to that).
 
     Returns
     -------
@@ -321,6 +322,8 @@ def compare_case(params, name, shortened=False, rtol=None, substeps=None):
 
     """
     case = hertz_case(name, shortened)
+    if length_m is not None:
+        case = dataclasses.replace(case, length_m=float(length_m))
     hertz = run_engine(params, case, 'hertz', substeps)
     linear = run_engine(params, case, 'linear', substeps)
     if not np.array_equal(hertz.stamps_ns, linear.stamps_ns):
