@@ -7,8 +7,9 @@ engine's own inputs (:mod:`vt_dynamics.model.hertz_validation`). Figures are the
 at the output instants: the contact-loss duration (samples with no contact force times 1 ms)
 and the largest total force after the first of them (the landing impact).
 
-- ORE low at 250 km/h (120 m here, 300 m on the validation page): no lift-off; the two laws within 1 % in force RMS, Hertz within 1 % of
-  Radau (the linear law is right here, so both pass).
+- ORE low at 250 km/h (120 m here, 300 m on the validation page): no lift-off; the two laws
+  within 1 % in force RMS, Hertz within 1 % of Radau (the linear law is right here, so both
+  pass).
 - A dipped joint (2 alpha = 20 mrad, 200 km/h) and a 50 mm wheel flat at 100 km/h: the Hertz
   law within 5 % in the loss duration and 3 % in the landing peak; the linear law, whose spring
   pulls the wheel down, misses (the check fails on it).
