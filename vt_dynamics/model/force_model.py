@@ -172,9 +172,13 @@ class DiscreteForceModel:
         self._build(params)
         self.reset()
 
+    def _output_space(self, params):
+        """Return the continuous state space to step (a subclass may add output rows)."""
+        return output_state_space(params)
+
     def _build(self, params):
         self.params = params
-        self.continuous = output_state_space(params)
+        self.continuous = self._output_space(params)
         self.discrete = discretise_bilinear(self.continuous, self.step_s)
         self._forms = _BlockForms(self.discrete, self.block_length, self.substeps)
         #: Inputs of one block, flattened internal-step major.

@@ -1,0 +1,1 @@
+"""State estimation: track irregularity and wheel forces from measured accelerations."""

@@ -1,0 +1,400 @@
+"""
+The track estimator: a Kalman filter and fixed-lag smoother on the vehicle-track model.
+
+Measured vertical accelerations in, the irregularity under each axle, the dynamic wheel
+forces and their standard deviations out, on the 16-DOF state space the forward engine
+integrates. The augmented state is::
+
+    x = [ vehicle (32, the engine's Tustin state) | sensor biases (m) |
+          prior state at the front node (4) | profile nodes 0..N: (z, dz/dx) each ]
+
+- **Discretisation.** The vehicle is the engine's own: Tustin at dt / substeps, stepped
+  ``substeps`` times per sample with the input evaluated at every internal instant, and a
+  sample's measurement is ``C x_d[kS] + D u[kS]`` as the engine outputs ``Delta Q`` (the
+  bilinear realisation, :func:`.state_space.discretise_bilinear`). Over one sample,
+  ``x_d[(k+1)S] = A^S x_d[kS] + sum_i A^(S-1-i) B u[kS+i]``.
+- **Irregularity shared by the axles.** The profile is a grid of nodes fixed in chainage,
+  ``node_spacing_m`` apart, from just ahead of the leading axle to ``smoother_lag_m`` (or the
+  rear axle, whichever is further) behind it. Each node holds z and its slope; the input of
+  axle j is the cubic Hermite interpolant at its chainage, so the rear axles see the nodes the
+  front one saw. The forward engine's input is smooth too (a C2 spline): a kinked estimator
+  input would excite the stiff wheelset-track modes it does not see in the data.
+- **Prior.** When the leading axle reaches the front node, a new node enters ahead of it,
+  predicted from the front node's prior state over one spacing (:mod:`.prior`: the ORE PSD
+  with a 100 m high-pass, an exact spatial Gauss-Markov step); the oldest node leaves.
+- **Fixed-lag smoother.** Nodes stay in the state after the axles have passed them, so later
+  measurements still correct them (state augmentation: the exact fixed-lag smoother for the
+  nodes). A node is published once the leading axle is ``smoother_lag_m`` past it.
+- **Biases** are states, constant with a slow random walk; the noise is white per sample.
+
+One call per sample (:meth:`TrackEstimator.step`) for the live node and the offline command,
+so both give the same bits.
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from vt_dynamics.contract import NANOSECONDS_PER_SECOND
+from vt_dynamics.model.force_model import check_substeps, DEFAULT_SUBSTEPS, rate_to_period_ns
+from vt_dynamics.model.state_space import discretise_bilinear
+
+from .prior import DEFAULT_LONGEST_WAVELENGTH_M, ore_prior
+from .sensors import sensor_state_space, sensor_subset
+
+#: Vehicle states held per coordinate at the start beyond the static response [m or rad].
+START_DISPLACEMENT_STD = 5e-4
+#: ... and per velocity [m/s or rad/s].
+START_VELOCITY_STD = 1e-2
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """
+    The estimator's declared models and its geometry.
+
+    Attributes
+    ----------
+    sensors : str or tuple
+        A subset name of :data:`.sensors.SENSOR_SUBSETS` or sensor names.
+    rate_hz : float
+        Sample rate of the accelerations [Hz].
+    substeps : int
+        Internal model steps per sample (the forward engine's default).
+    noise_mps2 : float
+        Standard deviation of each sensor's white noise per sample [m/s^2].
+    bias_std_mps2 : float
+        Prior standard deviation of each sensor's constant bias [m/s^2].
+    bias_walk_mps2 : float
+        Random walk of the bias per square root of a second [m/s^2/sqrt(s)].
+    track : str or float
+        ORE level of the prior ('low', 'high' or A [m rad]).
+    longest_wavelength_m : float
+        High-pass corner of the prior [m].
+    node_spacing_m : float
+        Spacing of the profile nodes [m].
+    smoother_lag_m : float
+        A profile node is published when the leading axle is this far past it [m].
+    input_noise_m : float
+        Model error on each axle's input per internal step [m] (the interpolant is not the
+        truth's): process noise of the vehicle states.
+
+    """
+
+    sensors: object = 'all'
+    rate_hz: float = 1000.0
+    substeps: int = DEFAULT_SUBSTEPS
+    noise_mps2: float = 0.02
+    bias_std_mps2: float = 0.1
+    bias_walk_mps2: float = 1e-3
+    track: object = 'low'
+    longest_wavelength_m: float = DEFAULT_LONGEST_WAVELENGTH_M
+    node_spacing_m: float = 0.5
+    smoother_lag_m: float = 25.0
+    input_noise_m: float = 1e-6
+
+    def checked(self):
+        """Return the sensor tuple, or raise ValueError naming the first bad field."""
+        for name in ('noise_mps2', 'bias_std_mps2', 'node_spacing_m'):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
+                raise ValueError(f'{name} = {value!r} must be a positive finite number')
+        for name in ('bias_walk_mps2', 'smoother_lag_m', 'input_noise_m'):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
+                raise ValueError(f'{name} = {value!r} must be a finite number >= 0')
+        if self.node_spacing_m > 1.0:
+            raise ValueError(f'node_spacing_m = {self.node_spacing_m!r} must be <= 1 m (the '
+                             'D1 band reaches 3 m)')
+        return sensor_subset(self.sensors)
+
+
+@dataclass
+class EstimateStep:
+    """
+    The estimate of one sample (posterior at its stamp).
+
+    Attributes
+    ----------
+    stamp_ns : int
+    front_chainage_m : float
+        Odometer chainage of the leading axle [m].
+    irregularity_up_m, irregularity_std_m : numpy.ndarray
+        z under axles 1..4 [m, up] and its standard deviation, shape (4,).
+    forces_n, forces_std_n : numpy.ndarray
+        Delta Q_1..4 [N] and standard deviation, shape (4,).
+    profile : numpy.ndarray
+        Smoothed profile nodes final at this sample: rows (chainage [m], z up [m], std [m]),
+        shape (k, 3), usually 0 or 1 row.
+    measured : bool
+        False when the sample held a non-finite value and only the prediction was run.
+
+    """
+
+    stamp_ns: int
+    front_chainage_m: float
+    irregularity_up_m: np.ndarray
+    irregularity_std_m: np.ndarray
+    forces_n: np.ndarray
+    forces_std_n: np.ndarray
+    profile: np.ndarray
+    measured: bool = True
+
+
+class _Layout:
+    """Column indices of the augmented state."""
+
+    def __init__(self, n_vehicle, n_sensors, n_prior, n_nodes):
+        self.vehicle = np.arange(n_vehicle)
+        self.bias = n_vehicle + np.arange(n_sensors)
+        self.prior = n_vehicle + n_sensors + np.arange(n_prior)
+        self.node0 = n_vehicle + n_sensors + n_prior
+        self.n_nodes = n_nodes
+        self.n = self.node0 + 2 * n_nodes
+
+
+class TrackEstimator:
+    """
+    The Kalman filter and fixed-lag smoother, one :meth:`step` per sample.
+
+    Parameters
+    ----------
+    params : VehicleTrackParameters
+    config : EstimatorConfig
+    start_chainage_m : float
+        Odometer chainage of the leading axle at the first sample [m].
+
+    """
+
+    def __init__(self, params, config=None, start_chainage_m=0.0):
+        """Discretise the model and the prior; the first sample starts the filter."""
+        self.config = config if config is not None else EstimatorConfig()
+        self.sensors = self.config.checked()
+        self.params = params
+        self.period_ns = rate_to_period_ns(self.config.rate_hz)
+        self.substeps = check_substeps(self.config.substeps, self.period_ns)
+        self.dt_s = self.period_ns / NANOSECONDS_PER_SECOND
+        self._build_model(params)
+        self._build_prior()
+        self.start_chainage_m = float(start_chainage_m)
+        self.samples = 0
+        self.skipped_samples = 0
+        self.started = False
+
+    def _build_model(self, params):
+        step_s = self.dt_s / self.substeps
+        discrete = discretise_bilinear(sensor_state_space(params, self.sensors), step_s)
+        s = self.substeps
+        a, b = discrete.a, discrete.b
+        powers = [np.eye(a.shape[0])]
+        for _ in range(s):
+            powers.append(a @ powers[-1])
+        self.a_sample = powers[s]
+        #: A^(S-1-i) B side by side for internal instants i = 0..S-1, shape (32, 4 S).
+        self.b_sample = np.hstack([powers[s - 1 - i] @ b for i in range(s)])
+        self.c_force, self.d_force = discrete.c[:4], discrete.d[:4]
+        self.c_meas, self.d_meas = discrete.c[4:], discrete.d[4:]
+        self.axle_distances_m = np.asarray(params.axle_distances_behind_front_m)
+        noise = self.config.input_noise_m ** 2
+        self.q_vehicle = noise * self.b_sample @ self.b_sample.T
+        continuous = sensor_state_space(params, self.sensors)
+        n = continuous.n_states // 2
+        static = -np.linalg.solve(continuous.a[n:, :n], continuous.b[n:])
+        m = np.eye(2 * n) - 0.5 * step_s * continuous.a
+        #: eta (4,) -> the discrete state of the static response (the engine's start).
+        self.static_state = m[:, :n] @ static - 0.5 * step_s * continuous.b
+
+    def _build_prior(self):
+        cfg = self.config
+        self.prior = ore_prior(cfg.track, cfg.longest_wavelength_m)
+        self.h_m = float(cfg.node_spacing_m)
+        self.phi, self.q_prior = self.prior.transition(self.h_m)
+        self.value_slope = self.prior.value_slope_map
+        reach = max(cfg.smoother_lag_m, self.axle_distances_m[-1])
+        n_nodes = int(math.ceil(reach / self.h_m)) + 4
+        self.layout = _Layout(self.a_sample.shape[0], len(self.sensors), self.prior.n_states,
+                              n_nodes)
+
+    # --- start ------------------------------------------------------------------------
+    def _start(self, front_m):
+        lay, ns = self.layout, self.prior.n_states
+        self.front_m = front_m
+        #: Chainage of node 0; node i is at front_node_m - i h.
+        self.front_node_m = front_m + self.h_m
+        x = np.zeros(lay.n)
+        p = np.zeros((lay.n, lay.n))
+        # Joint stationary covariance of the chain: node i is i spacings behind node 0.
+        sigma = self.prior.stationary_covariance()
+        powers = [np.eye(ns)]
+        for _ in range(lay.n_nodes):
+            powers.append(self.phi @ powers[-1])
+        cols = [lay.prior] + [lay.node0 + 2 * i + np.arange(2) for i in range(lay.n_nodes)]
+        maps = [np.eye(ns)] + [self.value_slope] * lay.n_nodes
+        lag_of = [0] + list(range(lay.n_nodes))
+        for ci, mi, li in zip(cols, maps, lag_of):
+            for cj, mj, lj in zip(cols, maps, lag_of):
+                cov = powers[lj - li] @ sigma if lj >= li else sigma @ powers[li - lj].T
+                p[np.ix_(ci, cj)] = mi @ cov @ mj.T
+        bias = self.config.bias_std_mps2 ** 2
+        p[lay.bias, lay.bias] = bias
+        # The vehicle starts on the static response of the first profile under its axles.
+        rows = self._profile_rows(front_m - self.axle_distances_m)
+        start = self.static_state @ (-rows)
+        p[:, lay.vehicle] = p @ start.T
+        p[lay.vehicle, :] = p[:, lay.vehicle].T
+        p[np.ix_(lay.vehicle, lay.vehicle)] = start @ p @ start.T
+        n_dof = lay.vehicle.size // 2
+        p[lay.vehicle, lay.vehicle] += np.repeat([START_DISPLACEMENT_STD ** 2,
+                                                  START_VELOCITY_STD ** 2], n_dof)
+        self.x, self.p = x, 0.5 * (p + p.T)
+        self.next_publish_m = self.h_m * math.ceil(
+            (front_m - self.axle_distances_m[-1] - self.front_node_m) / self.h_m
+        ) + self.front_node_m
+        self.started = True
+
+    # --- profile interpolation -------------------------------------------------------------
+    def _profile_rows(self, chainage_m):
+        """Dense rows (k, n): z up [m] at the chainages by cubic Hermite between nodes."""
+        rows = np.zeros((chainage_m.size, self.layout.n))
+        cols, weights = self._hermite(chainage_m)
+        np.add.at(rows, (np.repeat(np.arange(chainage_m.size), 4), cols.ravel()),
+                  weights.ravel())
+        return rows
+
+    def _hermite(self, chainage_m):
+        """Columns and weights (k, 4) of the Hermite interpolant at the chainages."""
+        h = self.h_m
+        back = (self.front_node_m - chainage_m) / h
+        i = np.floor(back).astype(int)
+        if i.min() < 0 or i.max() >= self.layout.n_nodes - 1:
+            raise ValueError('chainage outside the node grid (internal error)')
+        t = 1.0 - (back - i)  # 0 at the older node i + 1, 1 at node i
+        t2, t3 = t * t, t * t * t
+        weights = np.stack([2 * t3 - 3 * t2 + 1, h * (t3 - 2 * t2 + t),
+                            -2 * t3 + 3 * t2, h * (t3 - t2)], axis=-1)
+        older = self.layout.node0 + 2 * (i + 1)
+        newer = self.layout.node0 + 2 * i
+        cols = np.stack([older, older + 1, newer, newer + 1], axis=-1)
+        return cols, weights
+
+    # --- the recursion ---------------------------------------------------------------------
+    def step(self, stamp_ns, accelerations_mps2, speed_mps):
+        """
+        Take one sample: update with its accelerations, publishable outputs, predict on.
+
+        Parameters
+        ----------
+        stamp_ns : int
+            Stamp of the sample [ns] (consecutive samples one period apart).
+        accelerations_mps2 : array_like
+            One value per configured sensor, in :attr:`sensors` order [m/s^2, up].
+        speed_mps : float
+            Vehicle speed [m/s], > 0, held over the coming period.
+
+        Returns
+        -------
+        EstimateStep
+
+        """
+        y = np.asarray(accelerations_mps2, dtype=float)
+        if y.shape != (len(self.sensors),):
+            raise ValueError(f'accelerations must have shape ({len(self.sensors)},), got '
+                             f'{y.shape}')
+        speed = float(speed_mps)
+        if not (math.isfinite(speed) and 0.0 < speed <= 150.0):
+            raise ValueError(f'speed_mps = {speed_mps!r} must be in (0, 150] m/s')
+        if not self.started:
+            self._start(self.start_chainage_m)
+        rows = self._profile_rows(self.front_m - self.axle_distances_m)
+        measured = bool(np.all(np.isfinite(y)))
+        if measured:
+            self._update(y, rows)
+        else:
+            self.skipped_samples += 1
+        result = self._outputs(int(stamp_ns), rows, measured)
+        self._predict(speed)
+        self.samples += 1
+        return result
+
+    def _update(self, y, rows):
+        lay = self.layout
+        h = np.zeros((y.size, lay.n))
+        h[:, lay.vehicle] = self.c_meas
+        h[np.arange(y.size), lay.bias] = 1.0
+        h += -self.d_meas @ rows
+        active = np.flatnonzero(np.any(h, axis=0))
+        h_a = h[:, active]
+        pht = self.p[:, active] @ h_a.T
+        innovation_cov = h_a @ pht[active] + np.diag(
+            np.full(y.size, self.config.noise_mps2 ** 2))
+        gain = np.linalg.solve(innovation_cov, pht.T).T
+        self.x = self.x + gain @ (y - h_a @ self.x[active])
+        self.p = self.p - gain @ pht.T
+        self.p = 0.5 * (self.p + self.p.T)
+
+    def _outputs(self, stamp_ns, rows, measured):
+        lay = self.layout
+        force_rows = -self.d_force @ rows
+        force_rows[:, lay.vehicle] += self.c_force
+        out_rows = np.vstack([rows, force_rows])
+        values = out_rows @ self.x
+        std = np.sqrt(np.maximum(np.einsum('ij,ij->i', out_rows @ self.p, out_rows), 0.0))
+        profile = []
+        while self.next_publish_m <= self.front_m - self.config.smoother_lag_m:
+            i = int(round((self.front_node_m - self.next_publish_m) / self.h_m))
+            col = lay.node0 + 2 * i
+            profile.append((self.next_publish_m, self.x[col], math.sqrt(max(self.p[col, col],
+                                                                            0.0))))
+            self.next_publish_m += self.h_m
+        return EstimateStep(stamp_ns, self.front_m, values[:4], std[:4], values[4:], std[4:],
+                            np.array(profile, dtype=float).reshape(-1, 3), measured)
+
+    def _predict(self, speed):
+        dt = self.dt_s
+        new_front = self.front_m + speed * dt
+        while new_front > self.front_node_m:
+            self._shift()
+        s = self.substeps
+        instants = self.front_m + speed * dt * np.arange(s) / s
+        positions = (instants[:, None] - self.axle_distances_m[None, :]).ravel()
+        cols, weights = self._hermite(positions)
+        lay = self.layout
+        # G: the profile nodes' effect on the vehicle over the sample (u = -z).
+        g = np.zeros((lay.vehicle.size, lay.n))
+        contrib = -self.b_sample[:, :, None] * weights[None, :, :]
+        np.add.at(g.T, cols.ravel(), contrib.reshape(lay.vehicle.size, -1).T)
+        g[:, lay.vehicle] = self.a_sample
+        active = np.flatnonzero(np.any(g, axis=0))
+        g_a = g[:, active]
+        fp = g_a @ self.p[active]
+        self.x[lay.vehicle] = g_a @ self.x[active]
+        self.p[lay.vehicle] = fp
+        self.p[:, lay.vehicle] = fp.T
+        self.p[np.ix_(lay.vehicle, lay.vehicle)] = fp[:, active] @ g_a.T + self.q_vehicle
+        walk = self.config.bias_walk_mps2 ** 2 * dt
+        self.p[lay.bias, lay.bias] += walk
+        self.front_m = new_front
+
+    def _shift(self):
+        """A new node enters ahead of node 0 (prior prediction); the oldest node leaves."""
+        lay = self.layout
+        nodes = lay.node0 + np.arange(2 * lay.n_nodes)
+        # New order of the rows: nodes shift back by one (two rows); node 0 is recomputed.
+        source = np.arange(lay.n)
+        source[nodes[2:]] = nodes[:-2]
+        f, vs = self.phi, self.value_slope
+        for matrix in ('x', 'p'):
+            value = getattr(self, matrix)
+            shifted = value[source]
+            shifted[lay.prior] = f @ value[lay.prior]
+            shifted[nodes[:2]] = vs @ shifted[lay.prior]
+            if matrix == 'p':
+                shifted = shifted[:, source]
+                shifted[:, lay.prior] = shifted[:, lay.prior] @ f.T
+                shifted[:, nodes[:2]] = shifted[:, lay.prior] @ vs.T
+                noise_cols = np.concatenate([lay.prior, nodes[:2]])
+                lift = np.vstack([np.eye(f.shape[0]), vs])
+                shifted[np.ix_(noise_cols, noise_cols)] += lift @ self.q_prior @ lift.T
+            setattr(self, matrix, shifted)
+        self.front_node_m += self.h_m
