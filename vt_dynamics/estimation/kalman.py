@@ -146,6 +146,7 @@ class _Layout:
     """Column indices of the augmented state."""
 
     def __init__(self, n_vehicle, n_sensors, n_prior, n_nodes):
+        self.n_vehicle = n_vehicle
         self.vehicle = np.arange(n_vehicle)
         self.bias = n_vehicle + np.arange(n_sensors)
         self.prior = n_vehicle + n_sensors + np.arange(n_prior)
@@ -258,25 +259,47 @@ class TrackEstimator:
         """Dense rows (k, n): z up [m] at the chainages by cubic Hermite between nodes."""
         rows = np.zeros((chainage_m.size, self.layout.n))
         cols, weights = self._hermite(chainage_m)
-        np.add.at(rows, (np.repeat(np.arange(chainage_m.size), 4), cols.ravel()),
-                  weights.ravel())
+        for r in range(chainage_m.size):
+            rows[r, cols[r]] += weights[r]
         return rows
 
     def _hermite(self, chainage_m):
         """Columns and weights (k, 4) of the Hermite interpolant at the chainages."""
         h = self.h_m
         back = (self.front_node_m - chainage_m) / h
-        i = np.floor(back).astype(int)
+        i = np.floor(back).astype(np.intp)
         if i.min() < 0 or i.max() >= self.layout.n_nodes - 1:
             raise ValueError('chainage outside the node grid (internal error)')
         t = 1.0 - (back - i)  # 0 at the older node i + 1, 1 at node i
-        t2, t3 = t * t, t * t * t
-        weights = np.stack([2 * t3 - 3 * t2 + 1, h * (t3 - 2 * t2 + t),
-                            -2 * t3 + 3 * t2, h * (t3 - t2)], axis=-1)
-        older = self.layout.node0 + 2 * (i + 1)
-        newer = self.layout.node0 + 2 * i
-        cols = np.stack([older, older + 1, newer, newer + 1], axis=-1)
+        t2 = t * t
+        t3 = t2 * t
+        weights = np.empty((t.size, 4))
+        weights[:, 0] = 2 * t3 - 3 * t2 + 1
+        weights[:, 1] = h * (t3 - 2 * t2 + t)
+        weights[:, 2] = -2 * t3 + 3 * t2
+        weights[:, 3] = h * (t3 - t2)
+        cols = np.empty((t.size, 4), dtype=np.intp)
+        cols[:, 2] = self.layout.node0 + 2 * i
+        cols[:, 3] = cols[:, 2] + 1
+        cols[:, 0] = cols[:, 2] + 2
+        cols[:, 1] = cols[:, 2] + 3
         return cols, weights
+
+    def _sample_inputs(self, front_m):
+        """
+        The profile's columns and weights under the axles at a sample's S internal instants.
+
+        Returns ``(columns, matrix)``: the distinct node columns (k,) and the weights of the
+        input u = -z of axle j at instant i on them, shape (S, 4, k).
+        """
+        s = self.substeps
+        instants = front_m + self._speed * self.dt_s * np.arange(s) / s
+        positions = (instants[:, None] - self.axle_distances_m[None, :]).ravel()
+        cols, weights = self._hermite(positions)
+        unique, inverse = np.unique(cols.ravel(), return_inverse=True)
+        one_hot = inverse[:, None] == np.arange(unique.size)[None, :]
+        matrix = (-weights.reshape(-1, 1, 4) @ one_hot.reshape(-1, 4, unique.size))
+        return unique, matrix.reshape(s, 4, unique.size)
 
     # --- the recursion ---------------------------------------------------------------------
     def step(self, stamp_ns, accelerations_mps2, speed_mps):
@@ -304,77 +327,81 @@ class TrackEstimator:
         speed = float(speed_mps)
         if not (math.isfinite(speed) and 0.0 < speed <= 150.0):
             raise ValueError(f'speed_mps = {speed_mps!r} must be in (0, 150] m/s')
+        self._speed = speed
         if not self.started:
             self._start(self.start_chainage_m)
-        rows = self._profile_rows(self.front_m - self.axle_distances_m)
+        # The inputs of this sample's instants, with the grid ahead of the coming period.
+        while self.front_m + speed * self.dt_s > self.front_node_m:
+            self._shift()
+        columns, inputs = self._sample_inputs(self.front_m)
         measured = bool(np.all(np.isfinite(y)))
         if measured:
-            self._update(y, rows)
+            self._update(y, columns, inputs[0])
         else:
             self.skipped_samples += 1
-        result = self._outputs(int(stamp_ns), rows, measured)
-        self._predict(speed)
+        result = self._outputs(int(stamp_ns), columns, inputs[0], measured)
+        self._predict(columns, inputs)
         self.samples += 1
         return result
 
-    def _update(self, y, rows):
+    def _update(self, y, columns, u_rows):
         lay = self.layout
-        h = np.zeros((y.size, lay.n))
-        h[:, lay.vehicle] = self.c_meas
-        h[np.arange(y.size), lay.bias] = 1.0
-        h += -self.d_meas @ rows
-        active = np.flatnonzero(np.any(h, axis=0))
-        h_a = h[:, active]
+        nv, m = lay.n_vehicle, y.size
+        active = np.concatenate([np.arange(nv + m), columns])
+        h_a = np.zeros((m, active.size))
+        h_a[:, :nv] = self.c_meas
+        h_a[:, nv:nv + m] = np.eye(m)
+        h_a[:, nv + m:] = self.d_meas @ u_rows
         pht = self.p[:, active] @ h_a.T
-        innovation_cov = h_a @ pht[active] + np.diag(
-            np.full(y.size, self.config.noise_mps2 ** 2))
-        gain = np.linalg.solve(innovation_cov, pht.T).T
-        self.x = self.x + gain @ (y - h_a @ self.x[active])
-        self.p = self.p - gain @ pht.T
-        self.p = 0.5 * (self.p + self.p.T)
+        innovation_cov = h_a @ pht[active]
+        innovation_cov.flat[::m + 1] += self.config.noise_mps2 ** 2
+        # P -= (P H^T) S^-1 (P H^T)^T as L L^T with S = c c^T: numpy computes L @ L.T with
+        # the symmetric rank-k kernel, so P stays exactly symmetric (its entries span 1e-12
+        # to 1e6, and an asymmetry left to grow wrecks the filter within tens of samples).
+        factor = np.linalg.cholesky(innovation_cov)
+        spread = np.linalg.solve(factor, pht.T).T
+        self.x += spread @ np.linalg.solve(factor, y - h_a @ self.x[active])
+        self.p -= spread @ spread.T
 
-    def _outputs(self, stamp_ns, rows, measured):
+    def _outputs(self, stamp_ns, columns, u_rows, measured):
         lay = self.layout
-        force_rows = -self.d_force @ rows
-        force_rows[:, lay.vehicle] += self.c_force
-        out_rows = np.vstack([rows, force_rows])
-        values = out_rows @ self.x
-        std = np.sqrt(np.maximum(np.einsum('ij,ij->i', out_rows @ self.p, out_rows), 0.0))
+        nv = lay.n_vehicle
+        active = np.concatenate([np.arange(nv), columns])
+        out = np.zeros((8, active.size))
+        out[:4, nv:] = -u_rows
+        out[4:, :nv] = self.c_force
+        out[4:, nv:] = self.d_force @ u_rows
+        values = out @ self.x[active]
+        cov = out @ self.p[np.ix_(active, active)]
+        std = np.sqrt(np.maximum(np.einsum('ij,ij->i', cov, out), 0.0))
         profile = []
         while self.next_publish_m <= self.front_m - self.config.smoother_lag_m:
             i = int(round((self.front_node_m - self.next_publish_m) / self.h_m))
             col = lay.node0 + 2 * i
-            profile.append((self.next_publish_m, self.x[col], math.sqrt(max(self.p[col, col],
-                                                                            0.0))))
+            profile.append((self.next_publish_m, self.x[col],
+                            math.sqrt(max(self.p[col, col], 0.0))))
             self.next_publish_m += self.h_m
         return EstimateStep(stamp_ns, self.front_m, values[:4], std[:4], values[4:], std[4:],
                             np.array(profile, dtype=float).reshape(-1, 3), measured)
 
-    def _predict(self, speed):
-        dt = self.dt_s
-        new_front = self.front_m + speed * dt
-        while new_front > self.front_node_m:
-            self._shift()
-        s = self.substeps
-        instants = self.front_m + speed * dt * np.arange(s) / s
-        positions = (instants[:, None] - self.axle_distances_m[None, :]).ravel()
-        cols, weights = self._hermite(positions)
+    def _predict(self, columns, inputs):
         lay = self.layout
-        # G: the profile nodes' effect on the vehicle over the sample (u = -z).
-        g = np.zeros((lay.vehicle.size, lay.n))
-        contrib = -self.b_sample[:, :, None] * weights[None, :, :]
-        np.add.at(g.T, cols.ravel(), contrib.reshape(lay.vehicle.size, -1).T)
-        g[:, lay.vehicle] = self.a_sample
-        active = np.flatnonzero(np.any(g, axis=0))
-        g_a = g[:, active]
-        fp = g_a @ self.p[active]
-        self.x[lay.vehicle] = g_a @ self.x[active]
-        self.p[lay.vehicle] = fp
-        self.p[:, lay.vehicle] = fp.T
-        self.p[np.ix_(lay.vehicle, lay.vehicle)] = fp[:, active] @ g_a.T + self.q_vehicle
-        walk = self.config.bias_walk_mps2 ** 2 * dt
-        self.p[lay.bias, lay.bias] += walk
-        self.front_m = new_front
+        nv = lay.n_vehicle
+        # x_v <- A^S x_v + sum_i A^(S-1-i) B u_i, u_i = -z under the axles at instant i.
+        active = np.concatenate([np.arange(nv), columns])
+        g_a = np.empty((nv, active.size))
+        g_a[:, :nv] = self.a_sample
+        g_a[:, nv:] = self.b_sample @ inputs.reshape(-1, columns.size)
+        p = self.p
+        fp = g_a @ p[active]
+        self.x[:nv] = g_a @ self.x[active]
+        p[:nv] = fp
+        p[:, :nv] = fp.T
+        block = fp[:, active] @ g_a.T
+        p[:nv, :nv] = 0.5 * (block + block.T) + self.q_vehicle
+        bias = lay.bias
+        p[bias, bias] += self.config.bias_walk_mps2 ** 2 * self.dt_s
+        self.front_m += self._speed * self.dt_s
 
     def _shift(self):
         """A new node enters ahead of node 0 (prior prediction); the oldest node leaves."""
@@ -397,4 +424,6 @@ class TrackEstimator:
                 lift = np.vstack([np.eye(f.shape[0]), vs])
                 shifted[np.ix_(noise_cols, noise_cols)] += lift @ self.q_prior @ lift.T
             setattr(self, matrix, shifted)
+        # Round-off of the rank-m updates: the shift copies P anyway.
+        self.p = 0.5 * (self.p + self.p.T)
         self.front_node_m += self.h_m

@@ -59,17 +59,19 @@ class TruthRun:
     speed_mps: float
 
 
-def simulate_truth(params, speed_mps, length_m, seed=0, track='low', rate_hz=1000.0):
+def simulate_truth(params, speed_mps, length_m, seed=0, track='low', rate_hz=1000.0,
+                   profile=None):
     """
-    Run the forward engine over an ORE profile (3-100 m) at a constant speed.
+    Run the forward engine over an ORE profile (3-100 m, or ``profile``) at a constant speed.
 
     Returns
     -------
     TruthRun
 
     """
-    profile = synthesise_ore_profile(length_m, track=track,
-                                     wavelength_band_m=DEFAULT_WAVELENGTH_BAND_M, seed=seed)
+    if profile is None:
+        profile = synthesise_ore_profile(length_m, track=track,
+                                         wavelength_band_m=DEFAULT_WAVELENGTH_BAND_M, seed=seed)
     chainage, z_up = profile.sample_uniform(PROFILE_SPACING_M, length_m)
     stamps = np.round(chainage / speed_mps * NANOSECONDS_PER_SECOND).astype(np.int64)
     engine = StreamingEngine(params, rate_hz)
