@@ -25,6 +25,7 @@ SUBCOMMAND_MODULES = (
     'vt_dynamics.cli.sweep',
     'vt_dynamics.cli.bag_commands',
     'vt_dynamics.cli.offline_commands',
+    'vt_dynamics.cli.estimate',
     'vt_dynamics.cli.demo',
     'vt_dynamics.cli.advice',
     'vt_dynamics.cli.comfort',

@@ -179,6 +179,10 @@ class TrackEstimator:
         self._build_model(params)
         self._build_prior()
         self.start_chainage_m = float(start_chainage_m)
+        self._instant_fractions = np.arange(self.substeps) / self.substeps
+        self._six = np.arange(6)
+        self._axle_index = np.arange(4)[None, :, None]
+        self._row_index = np.arange(4 * self.substeps)[:, None]
         self.samples = 0
         self.skipped_samples = 0
         self.started = False
@@ -289,17 +293,21 @@ class TrackEstimator:
         """
         The profile's columns and weights under the axles at a sample's S internal instants.
 
-        Returns ``(columns, matrix)``: the distinct node columns (k,) and the weights of the
-        input u = -z of axle j at instant i on them, shape (S, 4, k).
+        Returns ``(columns, matrix)``: the node columns (k,) and the weights of the input
+        u = -z of axle j at instant i on them, shape (S, 4, k). Over one sample an axle moves
+        less than a node spacing, so it stays within three nodes: six columns per axle, a
+        fixed shape (some weights zero).
         """
         s = self.substeps
-        instants = front_m + self._speed * self.dt_s * np.arange(s) / s
+        instants = front_m + self._speed * self.dt_s * self._instant_fractions
         positions = (instants[:, None] - self.axle_distances_m[None, :]).ravel()
         cols, weights = self._hermite(positions)
-        unique, inverse = np.unique(cols.ravel(), return_inverse=True)
-        one_hot = inverse[:, None] == np.arange(unique.size)[None, :]
-        matrix = (-weights.reshape(-1, 1, 4) @ one_hot.reshape(-1, 4, unique.size))
-        return unique, matrix.reshape(s, 4, unique.size)
+        first = cols.reshape(s, 4, 4)[:, :, 2].min(axis=0)  # newest node of each axle
+        columns = (first[:, None] + self._six).ravel()
+        matrix = np.zeros((s, 4, 24))
+        offset = cols.reshape(s, 4, 4) - first[None, :, None] + 6 * self._axle_index
+        matrix.reshape(s * 4, 24)[self._row_index, offset.reshape(s * 4, 4)] = -weights
+        return columns, matrix
 
     # --- the recursion ---------------------------------------------------------------------
     def step(self, stamp_ns, accelerations_mps2, speed_mps):
@@ -358,9 +366,9 @@ class TrackEstimator:
         # P -= (P H^T) S^-1 (P H^T)^T as L L^T with S = c c^T: numpy computes L @ L.T with
         # the symmetric rank-k kernel, so P stays exactly symmetric (its entries span 1e-12
         # to 1e6, and an asymmetry left to grow wrecks the filter within tens of samples).
-        factor = np.linalg.cholesky(innovation_cov)
-        spread = np.linalg.solve(factor, pht.T).T
-        self.x += spread @ np.linalg.solve(factor, y - h_a @ self.x[active])
+        inverse_factor = np.linalg.inv(np.linalg.cholesky(innovation_cov))
+        spread = pht @ inverse_factor.T
+        self.x += spread @ (inverse_factor @ (y - h_a @ self.x[active]))
         self.p -= spread @ spread.T
 
     def _outputs(self, stamp_ns, columns, u_rows, measured):
@@ -372,7 +380,7 @@ class TrackEstimator:
         out[4:, :nv] = self.c_force
         out[4:, nv:] = self.d_force @ u_rows
         values = out @ self.x[active]
-        cov = out @ self.p[np.ix_(active, active)]
+        cov = out @ self.p[active][:, active]
         std = np.sqrt(np.maximum(np.einsum('ij,ij->i', cov, out), 0.0))
         profile = []
         while self.next_publish_m <= self.front_m - self.config.smoother_lag_m:
