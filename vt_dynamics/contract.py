@@ -82,6 +82,36 @@ def absolute(topic, namespace='/'):
     return namespace.rstrip('/') + '/' + topic
 
 
+# --- The track estimator (issue 24) -------------------------------------------------------
+#: The accelerometers the estimator knows, front to rear: axle boxes, bogie frames (centre),
+#: carbody points; also their frame ids. The order is the estimator's measurement vector.
+SENSOR_NAMES = (tuple(f'axle_box_{axle}' for axle in AXLES) + ('bogie_1', 'bogie_2')
+                + ('carbody_front_pivot', 'carbody_centre', 'carbody_rear_pivot'))
+#: Measured vertical acceleration per sensor (``geometry_msgs/AccelStamped``, accel.linear.z
+#: [m/s^2], positive up, gravity removed; header.frame_id = the sensor's name).
+SENSOR_TOPICS = tuple(f'sensors/acceleration/{name}' for name in SENSOR_NAMES)
+#: How documentation names any one of them.
+SENSOR_TOPIC_FAMILY = 'sensors/acceleration/<sensor>'
+#: Vehicle speed (``geometry_msgs/TwistStamped``, twist.linear.x [m/s], forward).
+SPEED_TOPIC = 'vehicle/speed'
+SPEED_TYPE = 'geometry_msgs/msg/TwistStamped'
+#: The estimator's outputs live under this namespace, mirroring the dynamics node's topics.
+ESTIMATE_PREFIX = 'estimate/'
+#: Filtered irregularity under each axle (PointStamped as ``track/irregularity``: point.x =
+#: the axle's chainage [m], point.z = irregularity [m, up]) and its standard deviation
+#: (point.z [m]).
+ESTIMATE_AXLE_IRREGULARITY_TOPICS = tuple(
+    f'{ESTIMATE_PREFIX}{IRREGULARITY_TOPIC}/axle_{axle}' for axle in AXLES)
+ESTIMATE_AXLE_IRREGULARITY_STD_TOPICS = tuple(
+    f'{topic}/std' for topic in ESTIMATE_AXLE_IRREGULARITY_TOPICS)
+#: The smoothed profile (fixed lag): one PointStamped per profile node, as the
+#: ``track/irregularity`` input of a dynamics node; and its standard deviation.
+ESTIMATE_IRREGULARITY_TOPIC = ESTIMATE_PREFIX + IRREGULARITY_TOPIC
+ESTIMATE_IRREGULARITY_STD_TOPIC = ESTIMATE_IRREGULARITY_TOPIC + '/std'
+#: Estimated Delta Q per axle (WrenchStamped as ``wheel_force/axle_N``) and its std.
+ESTIMATE_FORCE_TOPICS = tuple(ESTIMATE_PREFIX + topic for topic in FORCE_TOPICS)
+ESTIMATE_FORCE_STD_TOPICS = tuple(f'{topic}/std' for topic in ESTIMATE_FORCE_TOPICS)
+
 #: The topics as bags recorded in the root namespace hold them.
 BAG_IRREGULARITY_TOPIC = absolute(IRREGULARITY_TOPIC)
 BAG_FORCE_TOPICS = tuple(absolute(topic) for topic in FORCE_TOPICS)

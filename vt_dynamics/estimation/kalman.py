@@ -128,7 +128,8 @@ class EstimateStep:
         Smoothed profile nodes final at this sample: rows (chainage [m], z up [m], std [m]),
         shape (k, 3), usually 0 or 1 row.
     measured : bool
-        False when the sample held a non-finite value and only the prediction was run.
+        False when a sensor's value was missing (non-finite): the update used the others,
+        or none (prediction only).
 
     """
 
@@ -179,6 +180,7 @@ class TrackEstimator:
         self._build_model(params)
         self._build_prior()
         self.start_chainage_m = float(start_chainage_m)
+        self._all_rows = np.arange(len(self.sensors))
         self._instant_fractions = np.arange(self.substeps) / self.substeps
         self._six = np.arange(6)
         self._axle_index = np.arange(4)[None, :, None]
@@ -342,24 +344,27 @@ class TrackEstimator:
         while self.front_m + speed * self.dt_s > self.front_node_m:
             self._shift()
         columns, inputs = self._sample_inputs(self.front_m)
-        measured = bool(np.all(np.isfinite(y)))
+        present = np.isfinite(y)
+        measured = bool(present.all())
         if measured:
-            self._update(y, columns, inputs[0])
-        else:
+            self._update(y, columns, inputs[0], self._all_rows)
+        elif present.any():  # a sensor missing from this sample: update with the others
+            self._update(y[present], columns, inputs[0], np.flatnonzero(present))
+        if not measured:
             self.skipped_samples += 1
         result = self._outputs(int(stamp_ns), columns, inputs[0], measured)
         self._predict(columns, inputs)
         self.samples += 1
         return result
 
-    def _update(self, y, columns, u_rows):
+    def _update(self, y, columns, u_rows, rows):
         lay = self.layout
         nv, m = lay.n_vehicle, y.size
-        active = np.concatenate([np.arange(nv + m), columns])
+        active = np.concatenate([np.arange(nv), lay.bias[rows], columns])
         h_a = np.zeros((m, active.size))
-        h_a[:, :nv] = self.c_meas
+        h_a[:, :nv] = self.c_meas[rows]
         h_a[:, nv:nv + m] = np.eye(m)
-        h_a[:, nv + m:] = self.d_meas @ u_rows
+        h_a[:, nv + m:] = self.d_meas[rows] @ u_rows
         pht = self.p[:, active] @ h_a.T
         innovation_cov = h_a @ pht[active]
         innovation_cov.flat[::m + 1] += self.config.noise_mps2 ** 2

@@ -12,6 +12,7 @@ on the wheelset), which is what makes short wavelengths observable from them.
 
 import numpy as np
 
+from vt_dynamics import contract
 from vt_dynamics.model.assembly import dof_names
 from vt_dynamics.model.carbody_response import carbody_displacement_map, CARBODY_POINTS
 from vt_dynamics.model.force_model import output_state_space
@@ -22,6 +23,8 @@ AXLE_BOX_SENSORS = tuple(f'axle_box_{axle}' for axle in (1, 2, 3, 4))
 BOGIE_SENSORS = ('bogie_1', 'bogie_2')
 CARBODY_SENSORS = tuple(f'carbody_{point}' for point in CARBODY_POINTS)
 ALL_SENSORS = AXLE_BOX_SENSORS + BOGIE_SENSORS + CARBODY_SENSORS
+if ALL_SENSORS != contract.SENSOR_NAMES:
+    raise ImportError('the sensor names differ from vt_dynamics.contract.SENSOR_NAMES')
 #: Named subsets for the validation and the command line.
 SENSOR_SUBSETS = {
     'all': ALL_SENSORS,

@@ -1,0 +1,135 @@
+"""
+Messages in, estimates out: the one path of the live ``track_estimator`` node and ``estimate``.
+
+Accelerations arrive one message per sensor and sample, the speed on its own topic and rate.
+:class:`EstimatorStream` assembles them into samples and runs the estimator, by rules that
+depend on the messages' stamps only, never on their arrival order, so the live node and the
+offline command (which feed the same messages) give the same bits:
+
+- A sample (stamp t) is taken once every configured sensor has a value for it, or once a
+  later sample is complete (the missing sensors are then left out of that sample's update);
+  and only once a speed message stamped at or after t has arrived. Its speed is that of the
+  last speed message stamped at or before t (samples before the first speed are dropped).
+- Samples are taken in stamp order, one period apart. A missing stamp (every sensor lost)
+  up to :data:`MAX_PREDICTED_GAP_S` is bridged by prediction steps; a longer gap, or a stamp
+  off the period grid, restarts the estimator with the odometer carried on.
+- A message for a stamp already taken is late: counted, dropped.
+"""
+
+import bisect
+import math
+
+import numpy as np
+
+from vt_dynamics.contract import NANOSECONDS_PER_SECOND
+
+from .kalman import TrackEstimator
+
+#: Longest run of lost samples bridged by prediction [s]; a longer one restarts the filter.
+MAX_PREDICTED_GAP_S = 0.2
+
+
+class EstimatorStream:
+    """
+    Assemble samples from per-sensor messages and run :class:`.kalman.TrackEstimator`.
+
+    Parameters
+    ----------
+    params : VehicleTrackParameters
+    config : EstimatorConfig
+    start_chainage_m : float
+        Odometer chainage of the leading axle at the first sample [m].
+
+    """
+
+    def __init__(self, params, config, start_chainage_m=0.0):
+        """Start with no sample; the estimator starts at the first complete one."""
+        self.params, self.config = params, config
+        self.estimator = TrackEstimator(params, config, start_chainage_m)
+        self.sensors = self.estimator.sensors
+        self.period_ns = self.estimator.period_ns
+        self._pending = {}
+        self._pending_stamps = []
+        self._speed_stamps, self._speeds = [], []
+        self.last_stamp_ns = None
+        self.counts = {'late': 0, 'before_speed': 0, 'bridged': 0, 'restarts': 0,
+                       'incomplete': 0, 'bad_speed': 0}
+
+    def add_acceleration(self, sensor, stamp_ns, value_mps2):
+        """Take one sensor's reading [m/s^2, up]; returns the estimates now ready (list)."""
+        index = self.sensors.index(sensor)
+        stamp = int(stamp_ns)
+        if self.last_stamp_ns is not None and stamp <= self.last_stamp_ns:
+            self.counts['late'] += 1
+            return []
+        row = self._pending.get(stamp)
+        if row is None:
+            row = self._pending[stamp] = np.full(len(self.sensors), np.nan)
+            bisect.insort(self._pending_stamps, stamp)
+        row[index] = float(value_mps2)
+        return self._drain()
+
+    def add_speed(self, stamp_ns, speed_mps):
+        """Take one speed message [m/s]; returns the estimates now ready (list)."""
+        speed = float(speed_mps)
+        stamp = int(stamp_ns)
+        if not (math.isfinite(speed) and speed > 0.0) or (
+                self._speed_stamps and stamp <= self._speed_stamps[-1]):
+            self.counts['bad_speed'] += 1
+            return []
+        self._speed_stamps.append(stamp)
+        self._speeds.append(speed)
+        return self._drain()
+
+    def finish(self):
+        """Take every pending sample whose speed is known (end of a bag); returns them."""
+        return self._drain(final=True)
+
+    def _ready(self, stamp, final):
+        if not self._speed_stamps or self._speed_stamps[-1] < stamp:
+            return final and bool(self._speed_stamps)
+        if np.all(np.isfinite(self._pending[stamp])):
+            return True
+        return final or any(np.all(np.isfinite(self._pending[later]))
+                            for later in self._pending_stamps[1:])
+
+    def _drain(self, final=False):
+        out = []
+        while self._pending_stamps and self._ready(self._pending_stamps[0], final):
+            stamp = self._pending_stamps.pop(0)
+            values = self._pending.pop(stamp)
+            index = bisect.bisect_right(self._speed_stamps, stamp) - 1
+            if index < 0:
+                self.counts['before_speed'] += 1
+                continue
+            if not np.all(np.isfinite(values)):
+                self.counts['incomplete'] += 1
+            out.extend(self._take(stamp, values, self._speeds[index]))
+        # Speeds older than the one in use are no longer needed.
+        keep = max(0, bisect.bisect_right(self._speed_stamps, self.last_stamp_ns or 0) - 1)
+        del self._speed_stamps[:keep], self._speeds[:keep]
+        return out
+
+    def _take(self, stamp, values, speed):
+        out = []
+        last = self.last_stamp_ns
+        if last is not None and stamp - last != self.period_ns:
+            gap = stamp - last
+            missing = gap // self.period_ns - 1
+            if gap % self.period_ns or (
+                    missing * self.period_ns > MAX_PREDICTED_GAP_S * NANOSECONDS_PER_SECOND):
+                self._restart(speed * (gap - self.period_ns) / NANOSECONDS_PER_SECOND)
+            else:
+                nothing = np.full(len(self.sensors), np.nan)
+                for k in range(1, missing + 1):
+                    out.append(self.estimator.step(last + k * self.period_ns, nothing, speed))
+                self.counts['bridged'] += missing
+        out.append(self.estimator.step(stamp, values, speed))
+        self.last_stamp_ns = stamp
+        return out
+
+    def _restart(self, advance_m):
+        estimator = self.estimator
+        front = (estimator.front_m if estimator.started else estimator.start_chainage_m)
+        self.estimator = TrackEstimator(self.params, self.config, front + advance_m)
+        self.counts['restarts'] += 1
