@@ -96,6 +96,7 @@ setup(
             'dynamics_node = vt_dynamics.nodes.dynamics_node:main',
             'irregularity_source = vt_dynamics.nodes.irregularity_source:main',
             'force_monitor = vt_dynamics.nodes.force_monitor:main',
+            'track_estimator = vt_dynamics.nodes.track_estimator:main',
             'vt-dynamics = vt_dynamics.cli.main:main',
         ],
     },
