@@ -128,5 +128,10 @@ def ore_prior(track='low', longest_wavelength_m=DEFAULT_LONGEST_WAVELENGTH_M):
     f, g, h, d = signal.tf2ss(numerator, denominator)
     if np.any(d):
         raise AssertionError('the prior must be strictly proper')
-    return SpatialPrior(np.asarray(f), np.asarray(g), np.asarray(h), a_level,
-                        float(longest_wavelength_m))
+    # The canonical form's states span twelve decades of variance; scaled to unit stationary
+    # variance each, the filter's covariance keeps its precision.
+    raw = SpatialPrior(np.asarray(f), np.asarray(g), np.asarray(h), a_level,
+                       float(longest_wavelength_m))
+    scale = np.sqrt(np.diag(raw.stationary_covariance()))
+    return SpatialPrior(raw.f * scale[None, :] / scale[:, None], raw.g / scale[:, None],
+                        raw.h * scale[None, :], a_level, float(longest_wavelength_m))
