@@ -109,7 +109,7 @@ def test_stream_result_does_not_depend_on_message_order():
                 steps += stream.add_speed(stamp + 1, speed)
             for i in range(len(ALL_SENSORS))[::order]:
                 steps += stream.add_acceleration(ALL_SENSORS[i], stamp, readings[k, i])
-        steps += stream.finish()
+        steps += stream.add_speed(truth.stamps_ns[400], speed)
         outputs.append(np.array([np.concatenate([s.forces_n, s.irregularity_up_m])
                                  for s in steps]))
     assert outputs[0].shape[0] == 400
@@ -127,11 +127,25 @@ def test_stream_bridges_a_lost_sample_and_counts_late_messages():
             continue  # every sensor lost for this stamp
         for i, name in enumerate(ALL_SENSORS):
             steps += stream.add_acceleration(name, truth.stamps_ns[k], readings[k, i])
-    steps += stream.finish()
     assert [s.stamp_ns for s in steps] == list(truth.stamps_ns[:50])
     assert stream.counts['bridged'] == 1 and not steps[20].measured
     assert stream.add_acceleration(ALL_SENSORS[0], truth.stamps_ns[3], 0.0) == []
     assert stream.counts['late'] == 1
+
+
+def test_stream_leaves_out_a_sensor_whose_message_was_lost():
+    truth, readings = _readings()
+    stream = EstimatorStream(PARAMS, EstimatorConfig(), 0.0)
+    stream.add_speed(truth.stamps_ns[0], truth.speed_mps)
+    stream.add_speed(truth.stamps_ns[100], truth.speed_mps)
+    steps = []
+    for k in range(30):
+        for i, name in enumerate(ALL_SENSORS):
+            if not (k == 10 and i == 4):
+                steps += stream.add_acceleration(name, truth.stamps_ns[k], readings[k, i])
+    # Sample 10 waited for bogie_1 until that sensor sent sample 11, then went without it.
+    assert len(steps) == 30 and not steps[10].measured and steps[11].measured
+    assert stream.counts['incomplete'] == 1
 
 
 def test_estimator_refuses_bad_input_with_a_clear_message():

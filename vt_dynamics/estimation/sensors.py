@@ -37,7 +37,7 @@ SENSOR_SUBSETS = {
 
 def sensor_subset(spec):
     """
-    Return the sensor names of a subset name or a comma-separated list of sensor names.
+    Return the sensors of a comma-separated list of subset names and sensor names.
 
     Raises
     ------
@@ -45,12 +45,10 @@ def sensor_subset(spec):
         For an unknown name or an empty or repeated selection.
 
     """
-    if isinstance(spec, str):
-        if spec in SENSOR_SUBSETS:
-            return SENSOR_SUBSETS[spec]
-        names = tuple(part.strip() for part in spec.split(',') if part.strip())
-    else:
-        names = tuple(spec)
+    parts = spec.split(',') if isinstance(spec, str) else list(spec)
+    names = ()
+    for part in (part.strip() for part in parts if part.strip()):
+        names += SENSOR_SUBSETS.get(part, (part,))
     unknown = [name for name in names if name not in ALL_SENSORS]
     if unknown or not names or len(set(names)) != len(names):
         raise ValueError(f'sensors {spec!r}: expected one of {sorted(SENSOR_SUBSETS)} or a '

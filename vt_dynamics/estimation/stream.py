@@ -6,14 +6,16 @@ Accelerations arrive one message per sensor and sample, the speed on its own top
 depend on the messages' stamps only, never on their arrival order, so the live node and the
 offline command (which feed the same messages) give the same bits:
 
-- A sample (stamp t) is taken once every configured sensor has a value for it, or once a
-  later sample is complete (the missing sensors are then left out of that sample's update);
-  and only once a speed message stamped at or after t has arrived. Its speed is that of the
+- A sample (stamp t) is taken once every configured sensor has either a value for it or a
+  later stamp (each topic arrives in order, so that sensor's value for t is lost and is left
+  out of the sample's update), and once a speed message stamped at or after t has arrived. Its speed is that of the
   last speed message stamped at or before t (samples before the first speed are dropped).
 - Samples are taken in stamp order, one period apart. A missing stamp (every sensor lost)
   up to :data:`MAX_PREDICTED_GAP_S` is bridged by prediction steps; a longer gap, or a stamp
   off the period grid, restarts the estimator with the odometer carried on.
 - A message for a stamp already taken is late: counted, dropped.
+- At the end of a bag, the samples after the last speed message, or with a sensor whose
+  value never came, are not estimated: the live node would still wait for them.
 """
 
 import bisect
@@ -50,6 +52,8 @@ class EstimatorStream:
         self.period_ns = self.estimator.period_ns
         self._pending = {}
         self._pending_stamps = []
+        #: Latest stamp received from each sensor, or None.
+        self._latest = [None] * len(self.sensors)
         self._speed_stamps, self._speeds = [], []
         self.last_stamp_ns = None
         self.counts = {'late': 0, 'before_speed': 0, 'bridged': 0, 'restarts': 0,
@@ -67,6 +71,8 @@ class EstimatorStream:
             row = self._pending[stamp] = np.full(len(self.sensors), np.nan)
             bisect.insort(self._pending_stamps, stamp)
         row[index] = float(value_mps2)
+        if self._latest[index] is None or stamp > self._latest[index]:
+            self._latest[index] = stamp
         return self._drain()
 
     def add_speed(self, stamp_ns, speed_mps):
@@ -81,21 +87,19 @@ class EstimatorStream:
         self._speeds.append(speed)
         return self._drain()
 
-    def finish(self):
-        """Take every pending sample whose speed is known (end of a bag); returns them."""
-        return self._drain(final=True)
-
-    def _ready(self, stamp, final):
+    def _ready(self, stamp):
         if not self._speed_stamps or self._speed_stamps[-1] < stamp:
-            return final and bool(self._speed_stamps)
-        if np.all(np.isfinite(self._pending[stamp])):
-            return True
-        return final or any(np.all(np.isfinite(self._pending[later]))
-                            for later in self._pending_stamps[1:])
+            return False
+        values = self._pending[stamp]
+        # Each topic arrives in order (reliable DDS, a bag's log order): a sensor that has
+        # sent a later stamp will not send this one. Arrival order across topics does not
+        # matter, so live and offline take the same samples with the same values.
+        return all(math.isfinite(value) or (latest is not None and latest > stamp)
+                   for value, latest in zip(values, self._latest))
 
-    def _drain(self, final=False):
+    def _drain(self):
         out = []
-        while self._pending_stamps and self._ready(self._pending_stamps[0], final):
+        while self._pending_stamps and self._ready(self._pending_stamps[0]):
             stamp = self._pending_stamps.pop(0)
             values = self._pending.pop(stamp)
             index = bisect.bisect_right(self._speed_stamps, stamp) - 1

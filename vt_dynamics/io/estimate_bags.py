@@ -72,7 +72,6 @@ def run_stream(path, stream):
                 collected.extend(stream.add_acceleration(BAG_SENSOR_TOPICS[topic], stamp, value))
         except (CdrError, AttributeError) as exc:
             raise BagError(f'{topic}: a message that is not a {msgtype}: {exc}') from None
-    collected.extend(stream.finish())
     return collected
 
 

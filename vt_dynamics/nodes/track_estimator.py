@@ -34,6 +34,7 @@ from vt_dynamics.nodes.options import declare_options, Option
 from vt_dynamics.nodes.ros_parameters import declare_vehicle_parameters
 from vt_dynamics.nodes.ros_parameters import vehicle_parameters_from_node
 from vt_dynamics.nodes.runner import run_node
+from vt_dynamics.nodes.streams import stream_qos
 
 #: Node options (nodes/options.py).
 _OPTIONS = {
@@ -50,8 +51,14 @@ _OPTIONS = {
     'start_chainage_m': Option(0.0, 'odometer chainage of the leading axle at the first '
                                'sample [m]', unit='m'),
     'diagnostics_period_s': Option(1.0, 'period of the /diagnostics status [s]', unit='s'),
+    'input_depth': Option(1000, 'QoS keep-last depth of the sensor and speed topics',
+                          unit='messages', value_range=(1, 1000000)),
+    'input_history': Option(
+        'keep_last', "QoS history of the sensor topics: 'keep_last' or 'keep_all' (lossless: "
+        'a faster writer is held back; with keep_last a reader a full depth behind loses '
+        'samples, and a lost sensor value is left out of its sample, counted as incomplete)'),
 }
-#: Depth of every stream (reliable keep-last): a second of samples.
+#: Depth of every output stream (reliable keep-last): a second of samples.
 STREAM_DEPTH = 1000
 
 
@@ -97,12 +104,14 @@ class TrackEstimatorNode(Node):
 
     def _create_topics(self, sensors):
         qos = QoSProfile(depth=STREAM_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
+        input_qos = stream_qos('reliable', self._option('input_depth'),
+                               self._option('input_history'), 'input')
         topic_of = dict(zip(contract.SENSOR_NAMES, contract.SENSOR_TOPICS))
         for name in sensors:
             self.create_subscription(AccelStamped, topic_of[name],
                                      lambda data, name=name: self._on_acceleration(name, data),
-                                     qos, raw=True)
-        self.create_subscription(TwistStamped, contract.SPEED_TOPIC, self._on_speed, qos)
+                                     input_qos, raw=True)
+        self.create_subscription(TwistStamped, contract.SPEED_TOPIC, self._on_speed, input_qos)
         self._axle_publishers = [
             (self.create_publisher(PointStamped, topic, qos),
              self.create_publisher(PointStamped, std_topic, qos))
