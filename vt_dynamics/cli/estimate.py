@@ -90,7 +90,7 @@ def _register_estimate(subparsers):
 
     simulate = subparsers.add_parser(
         'simulate-sensors', help='write a bag of simulated accelerations with known truth',
-        description='Forward engine over an ORE profile at a constant speed: the sensors\' '
+        description="Forward engine over an ORE profile at a constant speed: the sensors' "
                     'accelerations plus white noise and a bias, the speed, and the truth '
                     '(profile and forces), for estimate and its tests.')
     simulate.add_argument('out_bag', help='output bag folder')

@@ -293,7 +293,7 @@ class TrackEstimator:
 
     def _sample_inputs(self, front_m):
         """
-        The profile's columns and weights under the axles at a sample's S internal instants.
+        Return the profile's columns and weights under the axles at a sample's S instants.
 
         Returns ``(columns, matrix)``: the node columns (k,) and the weights of the input
         u = -z of axle j at instant i on them, shape (S, 4, k). Over one sample an axle moves
@@ -417,7 +417,7 @@ class TrackEstimator:
         self.front_m += self._speed * self.dt_s
 
     def _shift(self):
-        """A new node enters ahead of node 0 (prior prediction); the oldest node leaves."""
+        """Enter a new node ahead of node 0 (prior prediction); the oldest node leaves."""
         lay = self.layout
         nodes = lay.node0 + np.arange(2 * lay.n_nodes)
         # New order of the rows: nodes shift back by one (two rows); node 0 is recomputed.

@@ -24,8 +24,8 @@ from dataclasses import dataclass
 import math
 
 import numpy as np
-import scipy.linalg
 from scipy import signal
+import scipy.linalg
 
 from vt_dynamics.model.ore import ORE_OMEGA_C_RAD_PER_M, ORE_OMEGA_R_RAD_PER_M, track_level
 

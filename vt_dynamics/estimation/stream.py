@@ -8,8 +8,9 @@ offline command (which feed the same messages) give the same bits:
 
 - A sample (stamp t) is taken once every configured sensor has either a value for it or a
   later stamp (each topic arrives in order, so that sensor's value for t is lost and is left
-  out of the sample's update), and once a speed message stamped at or after t has arrived. Its speed is that of the
-  last speed message stamped at or before t (samples before the first speed are dropped).
+  out of the sample's update), and once a speed message stamped at or after t has arrived.
+  Its speed is that of the last speed message stamped at or before t (samples before the
+  first speed are dropped).
 - Samples are taken in stamp order, one period apart. A missing stamp (every sensor lost)
   up to :data:`MAX_PREDICTED_GAP_S` is bridged by prediction steps; a longer gap, or a stamp
   off the period grid, restarts the estimator with the odometer carried on.

@@ -85,7 +85,7 @@ def simulate_truth(params, speed_mps, length_m, seed=0, track='low', rate_hz=100
 
 def measured(truth, sensors, noise_mps2, bias_mps2, seed=0):
     """
-    The sensors' readings: truth + white noise (std ``noise_mps2``) + a constant bias.
+    Return the sensors' readings: truth + white noise (std ``noise_mps2``) + a constant bias.
 
     ``bias_mps2`` is a number (every sensor) or one value per sensor [m/s^2].
 

@@ -59,7 +59,7 @@ class Case:
 
 
 def prior_profile(length_m, prior, seed=0, band_m=PRIOR_TRUTH_BAND_M):
-    """A random-phase profile with the prior's PSD (amplitudes sqrt(2 S dOmega / pi))."""
+    """Return a random-phase profile with the prior's PSD (amplitudes sqrt(2 S dOmega / pi))."""
     step = 2.0 * math.pi / float(length_m)
     k = np.arange(max(1, math.ceil(2 * math.pi / band_m[1] / step)),
                   math.floor(2 * math.pi / band_m[0] / step) + 1)

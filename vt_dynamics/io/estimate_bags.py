@@ -13,7 +13,7 @@ import numpy as np
 
 from vt_dynamics import contract
 from vt_dynamics.estimation.stream import EstimatorStream
-from vt_dynamics.io.bags import BagError, BagWriter, bag_topics, iter_raw_messages, typestore
+from vt_dynamics.io.bags import bag_topics, BagError, BagWriter, iter_raw_messages, typestore
 from vt_dynamics.io.cdr import CdrError, decode_accel_linear_z, encode_point_stamped
 from vt_dynamics.io.processing import encode_wrench_stamped
 

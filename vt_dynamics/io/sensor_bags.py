@@ -41,10 +41,16 @@ def write_sensor_bag(out_bag, params, run, noise, overwrite=False):
 
     Parameters
     ----------
+    out_bag : str or pathlib.Path
+        Output bag folder.
+    params : VehicleTrackParameters
+        The vehicle.
     run : tuple
         (speed [m/s], length [m], seed, sensors).
     noise : tuple
         (white noise std [m/s^2], bias [m/s^2]).
+    overwrite : bool
+        Replace an existing bag.
 
     Returns
     -------

@@ -50,7 +50,8 @@ _OPTIONS = {
     'track': Option('low', "ORE level of the prior: 'low', 'high' or A [m rad] as text"),
     'start_chainage_m': Option(0.0, 'odometer chainage of the leading axle at the first '
                                'sample [m]', unit='m'),
-    'diagnostics_period_s': Option(1.0, 'period of the /diagnostics status [s]', unit='s'),
+    'diagnostics_period_s': Option(1.0, f'period of the {contract.DIAGNOSTICS_TOPIC} status [s]',
+                                   unit='s'),
     'input_depth': Option(1000, 'QoS keep-last depth of the sensor and speed topics',
                           unit='messages', value_range=(1, 1000000)),
     'input_history': Option(
