@@ -59,6 +59,9 @@ def register(subparsers):
                         help="after S simulated seconds, set the monitor's advised primary "
                              'damping on the running node (vt-dynamics apply-advice) and '
                              'watch the prediction and the RMS follow')
+    parser.add_argument('--estimate', action='store_true',
+                        help='instead: simulated sensor accelerations (noise, bias) replayed '
+                             'live into track_estimator; report of estimate vs truth')
     parser.add_argument('--view', action='store_true',
                         help='also serve the topics to the Foxglove app (ws://127.0.0.1:PORT, '
                              'the [viewer] extra; see vt-dynamics view)')
@@ -252,6 +255,9 @@ def run_demo(args):
     print(f'ROS_DOMAIN_ID={domain_id} ({origin}), ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: '
           'watch from another terminal with the same settings', flush=True)
 
+    if args.estimate:
+        from vt_dynamics.cli.estimate_demo import run_estimate_demo
+        return run_estimate_demo(args, duration_s, speed_kmh, time_scale, env)
     speed_mps = speed_kmh / 3.6
 
     def log(name):

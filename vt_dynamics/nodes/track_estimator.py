@@ -52,6 +52,9 @@ _OPTIONS = {
                                'sample [m]', unit='m'),
     'diagnostics_period_s': Option(1.0, f'period of the {contract.DIAGNOSTICS_TOPIC} status [s]',
                                    unit='s'),
+    'publish_decimation': Option(
+        1, 'publish the per-axle topics every Nth sample (the profile topics always)',
+        value_range=(1, 1000000)),
     'input_depth': Option(1000, 'QoS keep-last depth of the sensor and speed topics',
                           unit='messages', value_range=(1, 1000000)),
     'input_history': Option(
@@ -93,6 +96,7 @@ class TrackEstimatorNode(Node):
         self.params = vehicle_parameters_from_node(self)
         self.stream = EstimatorStream(self.params, config, option('start_chainage_m'))
         self._create_topics(sensors)
+        self.decimation = option('publish_decimation')
         self.samples = 0
         self.malformed = 0
         self.cost_s = 0.0
@@ -151,8 +155,11 @@ class TrackEstimatorNode(Node):
     def _publish(self, steps):
         distances = self.params.axle_distances_behind_front_m
         frame = contract.TRACK_FRAME
-        for step in steps:
+        for number, step in enumerate(steps, self.samples):
             stamp = step.stamp_ns
+            self._publish_profile(stamp, step.profile, frame)
+            if number % self.decimation:
+                continue
             for j, (value_pub, std_pub) in enumerate(self._axle_publishers):
                 x = step.front_chainage_m - distances[j]
                 value_pub.publish(encode_point_stamped(stamp, x, 0.0,
@@ -162,12 +169,12 @@ class TrackEstimatorNode(Node):
             for j, (value_pub, std_pub, template) in enumerate(self._force_publishers):
                 value_pub.publish(template.encode(stamp, float(step.forces_n[j])))
                 std_pub.publish(template.encode(stamp, float(step.forces_std_n[j])))
-            for x, z, std in step.profile:
-                self._profile_publishers[0].publish(encode_point_stamped(stamp, x, 0.0, z,
-                                                                         frame))
-                self._profile_publishers[1].publish(encode_point_stamped(stamp, x, 0.0, std,
-                                                                         frame))
         self.samples += len(steps)
+
+    def _publish_profile(self, stamp, profile, frame):
+        for x, z, std in profile:
+            self._profile_publishers[0].publish(encode_point_stamped(stamp, x, 0.0, z, frame))
+            self._profile_publishers[1].publish(encode_point_stamped(stamp, x, 0.0, std, frame))
 
     def _publish_diagnostics(self):
         status = DiagnosticStatus(
