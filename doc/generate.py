@@ -35,6 +35,7 @@ NODES = {
     'vt_dynamics.nodes.dynamics_node': 'DynamicsNode',
     'vt_dynamics.nodes.irregularity_source': 'IrregularitySource',
     'vt_dynamics.nodes.force_monitor': 'ForceMonitor',
+    'vt_dynamics.nodes.track_estimator': 'TrackEstimatorNode',
 }
 #: Services every rclpy node has; the pages name them once instead of listing them.
 STANDARD_SERVICE_TYPES = ('rcl_interfaces/srv/', 'type_description_interfaces/srv/')
