@@ -8,7 +8,8 @@ profile ahead of the leading axle can be predicted from the profile behind it. T
     H_ore(p) = sqrt(A) Omega_c / ((p + Omega_r) (p + Omega_c))
 
 driven by unit white noise in space (two-sided intensity 1 per metre), with the package's
-convention sigma^2 = (1/pi) integral_0^inf S dOmega = (1/2 pi) integral_-inf^inf |H|^2 dOmega.
+convention sigma^2 = (1/pi) * integral of S over (0, inf), which is (1/2 pi) * integral of
+|H|^2 over the real line.
 The declared prior multiplies it by a second-order Butterworth high-pass at the longest
 wavelength ``longest_wavelength_m`` (100 m by default, the top of the paper's band):
 accelerometers cannot see wavelengths of hundreds of metres, and without the roll-off the
@@ -76,7 +77,7 @@ class SpatialPrior:
         Returns
         -------
         tuple of numpy.ndarray
-            Phi = expm(F d), Q = integral_0^d expm(F t) G G^T expm(F^T t) dt.
+            Phi = expm(F d), Q = integral over (0, d) of expm(F t) G G^T expm(F^T t) dt.
 
         """
         n = self.n_states
