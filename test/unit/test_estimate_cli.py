@@ -7,6 +7,7 @@ to ``estimate/track/irregularity`` reports the D1 of the estimate.
 """
 
 import numpy as np
+import pytest
 
 from vt_dynamics import contract
 from vt_dynamics.analysis.track_quality import d1_window_std, TrackQualityEstimator
@@ -53,6 +54,7 @@ def test_estimate_refuses_a_bag_without_sensors_and_bad_options(tmp_path, capsys
     assert not (tmp_path / 'out').exists()
 
 
+@pytest.mark.slow  # 700 m of estimation: about 20 s
 def test_monitor_track_quality_takes_the_estimated_profile(tmp_path):
     sensors, out = tmp_path / 'sensors', tmp_path / 'out'
     assert main(['simulate-sensors', str(sensors), '--length-m', '700', '--speed-kmh',
@@ -71,3 +73,27 @@ def test_monitor_track_quality_takes_the_estimated_profile(tmp_path):
     np.testing.assert_allclose([w.std_m for w in windows], [w.std_m for w in batch],
                                rtol=1e-9)
     assert all(2e-4 < w.std_m < 1.5e-3 for w in windows)
+
+
+def _config_for(sensors):
+    from vt_dynamics.estimation.kalman import EstimatorConfig
+    return EstimatorConfig(sensors=sensors)
+
+
+def test_fleet_estimates_many_bags_as_the_single_bag_command(tmp_path):
+    from vt_dynamics.fleet.estimate_batch import estimate_many
+    from vt_dynamics.model.parameters import VehicleTrackParameters
+    bags = []
+    for seed in (1, 2):
+        bags.append(tmp_path / f'run_{seed}')
+        assert main(['simulate-sensors', str(bags[-1]), '--length-m', '60', '--seed',
+                     str(seed), '--sensors', 'axle_boxes']) == 0
+    (tmp_path / 'broken').mkdir()
+    rows = estimate_many(bags + [tmp_path / 'broken'], tmp_path / 'out',
+                         VehicleTrackParameters(), _config_for)
+    assert [row['status'] for row in rows] == ['ok', 'ok', 'failed']
+    assert rows[2]['error']
+    assert main(['estimate', str(bags[0]), str(tmp_path / 'single')]) == 0
+    fleet = [data for _, _, _, data in iter_raw_messages(tmp_path / 'out' / 'run_1')]
+    single = [data for _, _, _, data in iter_raw_messages(tmp_path / 'single')]
+    assert fleet == single
