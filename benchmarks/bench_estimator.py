@@ -23,7 +23,6 @@ import tempfile
 import time
 
 os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')  # as the package sets it
-import numpy as np  # noqa: E402 - after the thread setting
 
 from vt_dynamics.estimation.kalman import EstimatorConfig, TrackEstimator  # noqa: E402
 from vt_dynamics.estimation.sensors import sensor_subset  # noqa: E402

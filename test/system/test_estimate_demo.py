@@ -1,6 +1,8 @@
 """
-``vt-dynamics demo --estimate`` as a subprocess: simulated sensors replayed live into a
-``track_estimator`` process, a recorder, and the report of estimate against truth.
+``vt-dynamics demo --estimate`` as a subprocess: the estimator live, and its report.
+
+Simulated sensors replayed live into a ``track_estimator`` process, a recorder, and the
+report of the estimate against the truth.
 """
 
 import json

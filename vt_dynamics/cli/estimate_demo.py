@@ -140,8 +140,8 @@ def write_report(out_dir, recorded, truth, params, speed_kmh):
     d1_est = signal.oaconvolve(z, taps, mode='valid')
     correlation = float(np.corrcoef(d1_est, d1_true)[0, 1]) if d1_true.size > 10 else np.nan
     axes[1].plot(x[keep], d1_true * 1e3, 'k', lw=0.8, label='truth, D1 (3-25 m)')
-    axes[1].plot(x[keep], d1_est * 1e3, 'C0', lw=0.8, label=f'estimate, D1 (corr '
-                                                           f'{correlation:.3f})')
+    axes[1].plot(x[keep], d1_est * 1e3, 'C0', lw=0.8,
+                 label=f'estimate, D1 (corr {correlation:.3f})')
     axes[1].set(xlabel='chainage [m]', ylabel='D1 longitudinal level [mm]')
     t0 = truth.stamps_ns[0]
     t = (force[:, 0] - t0) / contract.NANOSECONDS_PER_SECOND
