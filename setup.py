@@ -98,6 +98,7 @@ setup(
             'force_monitor = vt_dynamics.nodes.force_monitor:main',
             'managed_dynamics_node = vt_dynamics.nodes.managed:main_dynamics',
             'managed_force_monitor = vt_dynamics.nodes.managed:main_monitor',
+            'track_estimator = vt_dynamics.nodes.track_estimator:main',
             'vt-dynamics = vt_dynamics.cli.main:main',
         ],
     },
