@@ -50,5 +50,5 @@ def test_node_subclasses_keep_rclpy_bookkeeping(ros_env):
             classes += 1
             clashes += [f'{path.name}:{line} {class_node.name}.{name}'
                         for name, line in _self_assignments(class_node) if name in reserved]
-    assert classes == 3  # dynamics node, monitor, source
+    assert classes == 4  # dynamics node, monitor, source, track estimator
     assert not clashes, clashes

@@ -44,9 +44,13 @@ def test_wheel_unloading_counted_and_warned(start_node, ros_probe):
     diagnostics = ros_probe.collect(contract.DIAGNOSTICS_TOPIC, DiagnosticArray, 500)
     start_node('force_monitor', params={'window_s': 60.0, 'diagnostics_period_s': 0.5,
                                         'speed_mps': SPEED_MPS}).wait_for_log('ready', 20)
-    start_node('dynamics_node', params={'diagnostics_period_s': 0.5}).wait_for_log('ready', 20)
+    # Lossless input (keep_all both ends): the counts are compared exactly, and a loaded
+    # machine must not drop samples on the way.
+    start_node('dynamics_node', params={'diagnostics_period_s': 0.5, 'input_history': 'keep_all'}
+               ).wait_for_log('ready', 20)
     start_node('irregularity_source', params={
-        **PROFILE, 'speed_mps': SPEED_MPS, 'stamp_origin_s': 1.0, 'wait_for_subscribers': 1})
+        **PROFILE, 'speed_mps': SPEED_MPS, 'stamp_origin_s': 1.0, 'wait_for_subscribers': 1,
+        'output_history': 'keep_all'})
 
     def counted():
         latest = _latest(diagnostics)
@@ -88,10 +92,12 @@ def test_hertz_contact_lift_off_is_zero_force_counted_live_and_offline(start_nod
     diagnostics = ros_probe.collect(contract.DIAGNOSTICS_TOPIC, DiagnosticArray, 500)
     start_node('force_monitor', params={'window_s': 60.0, 'diagnostics_period_s': 0.5,
                                         'speed_mps': SPEED_MPS}).wait_for_log('ready', 20)
-    start_node('dynamics_node', params={'diagnostics_period_s': 0.5, 'contact': 'hertz'}
+    start_node('dynamics_node', params={'diagnostics_period_s': 0.5, 'contact': 'hertz',
+                                        'input_history': 'keep_all'}
                ).wait_for_log('hertz contact', 20)
     start_node('irregularity_source', params={
-        **PROFILE, 'speed_mps': SPEED_MPS, 'stamp_origin_s': 1.0, 'wait_for_subscribers': 1})
+        **PROFILE, 'speed_mps': SPEED_MPS, 'stamp_origin_s': 1.0, 'wait_for_subscribers': 1,
+        'output_history': 'keep_all'})
 
     def counted():
         latest = _latest(diagnostics)

@@ -41,7 +41,7 @@ def test_launch_file_declares_namespace_sim_time_and_params_file():
     tree = ast.parse(LAUNCH_FILE.read_text(encoding='utf-8'))
     declared = {node.args[0].value for node in ast.walk(tree) if isinstance(node, ast.Call)
                 and getattr(node.func, 'id', '') == 'DeclareLaunchArgument'}
-    assert declared == {'namespace', 'use_sim_time', 'params_file'}
+    assert declared == {'namespace', 'use_sim_time', 'params_file', 'lossless'}
     called = {getattr(node.func, 'id', '') for node in ast.walk(tree)
               if isinstance(node, ast.Call)}
     assert {'chain_plan', 'OpaqueFunction', 'Node'} <= called

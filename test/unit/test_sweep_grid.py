@@ -52,7 +52,9 @@ def test_paper_sweep_file_is_the_study(tmp_path):
                                '--serial', '--out', str(table)])
     assert code == 0, stderr
     study = tmp_path / 'study'
-    code, _, stderr = run_cli(['study', '--points', str(POINTS), '--out', str(study)])
+    # The figures only (the Hertz contact cases do not enter them; their Radau runs are long).
+    code, _, stderr = run_cli(['study', '--points', str(POINTS), '--no-hertz', '--out',
+                               str(study)])
     assert code == 0, stderr
     rows = read_table(table)
     assert len(rows) == 5 * 38 + 4 * 3 * 38

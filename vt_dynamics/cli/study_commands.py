@@ -58,6 +58,9 @@ def register(subparsers):
     _add_params_argument(study)
     study.add_argument('--quick', action='store_true',
                        help='coarse run for smoke tests: 10 damping values, fewer points')
+    study.add_argument('--no-hertz', dest='hertz', action='store_false',
+                       help='leave out the Hertz contact cases (their Radau references take '
+                            'a minute or more); the figures and tables of Section 4 are the same')
     study.add_argument('--validation', default=None, metavar='PATH',
                        help='also write the validation report (conventions, paper vs this '
                             'project, trends) to PATH, e.g. doc/validation.md')
@@ -153,8 +156,9 @@ def run_study_command(args):
                            crossing_scan=12, progress=progress)
     else:
         result = run_study(params, track, n_points, PAPER_DAMPING_GRID, progress=progress)
-        # The Hertz contact cases (issue 23): Radau through lift-offs, about a minute.
-        result = dataclasses.replace(result, hertz=hertz_cases(params, progress))
+        if args.hertz:
+            # The Hertz contact cases (issue 23): Radau through lift-offs, about a minute.
+            result = dataclasses.replace(result, hertz=hertz_cases(params, progress))
     progress('comparing with the paper')
     files = study_files(result)
     progress('rendering figures')
@@ -169,6 +173,7 @@ def run_study_command(args):
         print(f'  {os.path.join(out_dir, name)}')
     if args.validation:
         command = 'vt-dynamics study' + (' --quick' if args.quick else '') + (
+            '' if args.hertz or args.quick else ' --no-hertz') + (
             f' --track {args.track}' if args.track != 'low' else '') + (
             f' --params {args.params}' if args.params else '') + (
             f' --validation {args.validation}')
