@@ -66,6 +66,7 @@ $(DOCS_STAMP): $(STAMP)
 
 docs: $(DOCS_STAMP)
 	$(BIN)/python doc/generate.py
+	rm -rf doc/api/_autosummary  # generated per build: no page of a module that has gone
 	$(BIN)/sphinx-build -W --keep-going -b html doc doc/_build/html $(ARGS)
 	@echo 'docs: doc/_build/html/index.html'
 

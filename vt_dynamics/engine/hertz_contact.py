@@ -91,7 +91,8 @@ def quasi_static_state(continuous, eta_m, eta_rate_mps=None):
 
     Displacements are the static equilibrium of ``x' = A x + B u`` under eta [m] (shape (4,)),
     velocities the static response to the rate eta' [m/s] (default 0): the start of
-    :meth:`.DiscreteForceModel.start_at_equilibrium`, shape (n_states,).
+    :meth:`~vt_dynamics.engine.force_model.DiscreteForceModel.start_at_equilibrium`, shape
+    (n_states,).
     """
     eta = np.asarray(eta_m, dtype=float)
     rate = np.zeros_like(eta) if eta_rate_mps is None else np.asarray(eta_rate_mps, dtype=float)
@@ -146,7 +147,8 @@ class HertzForceModel:
     """
     The engine's model under the Hertz law: the linear Tustin model plus a per-step contact solve.
 
-    The same interface as :class:`.DiscreteForceModel` (``reset``, ``start_at_equilibrium``,
+    The same interface as :class:`~vt_dynamics.engine.force_model.DiscreteForceModel` (``reset``,
+    ``start_at_equilibrium``,
     ``run``, ``rebuild``, ``state``, ``physical_state``), the same inputs and outputs: eta_1..4
     at every internal step [m, positive down], out the per-wheel dynamic force Q - Q0 [N] (the
     Hertz force: exactly -Q0 while a wheel is off the rail) and the carbody accelerations.
@@ -247,7 +249,8 @@ class HertzForceModel:
         """
         Start from the linear model's quasi-static state under eta [m] and its rate [m/s].
 
-        The linear equilibrium (see :meth:`.DiscreteForceModel.start_at_equilibrium`): on
+        The linear equilibrium (see
+        :meth:`~vt_dynamics.engine.force_model.DiscreteForceModel.start_at_equilibrium`): on
         level track it is the Hertz one too; under a displaced start the Hertz remainder is of
         second order in the contact's deflection (a few newtons for an ORE track).
         """
@@ -277,7 +280,8 @@ class HertzForceModel:
         """
         Switch to new parameters mid-run, continuing the physical trajectory.
 
-        As :meth:`.DiscreteForceModel.rebuild`: the new model continues from the physical
+        As :meth:`~vt_dynamics.engine.force_model.DiscreteForceModel.rebuild`: the new model
+        continues from the physical
         state of the last step with the same (effective) input.
         """
         last = self._step_before
