@@ -23,7 +23,7 @@ from vt_dynamics.ros.domain import allocate_domain_id, isolated_ros_env
 from vt_dynamics.testing.soak import run_soak, SoakConfig
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import results  # noqa: E402 - the benchmarks folder's own helper
+import results  # noqa: E402, I100 (benchmarks/results.py: where the figures are written)
 
 #: Growth allowed after the first minute (issue 22) [1].
 MAX_GROWTH = 0.05

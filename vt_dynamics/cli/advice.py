@@ -33,6 +33,10 @@ def register(subparsers):
     parser.add_argument('--monitor', default='force_monitor', help='force monitor name')
     parser.add_argument('--ratio', type=float, default=None, metavar='ZETA_B',
                         help='set this primary damping ratio instead of the advice')
+    parser.add_argument('--key-file', default=None, metavar='PATH',
+                        help='sign the change with this secret, for a node started with '
+                             "parameter_changes = 'advisor' and the same advisor_key_file "
+                             '(sent to its signed_set_parameters service)')
     parser.add_argument('--timeout', type=float, default=30.0, metavar='S',
                         help='longest wait for the advice and the node [s] (default 30)')
     parser.set_defaults(func=run_apply_advice)
@@ -50,11 +54,37 @@ def _advice(statuses, name):
     return (ratio, speed_mps) if math.isfinite(ratio) and ratio > 0.0 else None
 
 
+def _request(target, ratio, key_file):
+    """Return the SetParameters request of the change, signed when a key file is given."""
+    import time as clock
+
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    from vt_dynamics.nodes.parameter_guard import NONCE, read_key, sign, SIGNATURE
+
+    parameters = [Parameter(name='primary_damping_ratio', value=ParameterValue(
+        type=ParameterType.PARAMETER_DOUBLE, double_value=float(ratio)))]
+    if key_file is None:
+        return SetParameters.Request(parameters=parameters)
+    try:
+        key = read_key(key_file)
+    except ValueError as exc:
+        raise CliError(str(exc).replace('advisor_key_file', '--key-file')) from None
+    nonce = clock.time_ns()
+    signature = sign(key, target, nonce, {'primary_damping_ratio': float(ratio)})
+    parameters += [
+        Parameter(name=NONCE, value=ParameterValue(
+            type=ParameterType.PARAMETER_INTEGER, integer_value=nonce)),
+        Parameter(name=SIGNATURE, value=ParameterValue(
+            type=ParameterType.PARAMETER_STRING, string_value=signature))]
+    return SetParameters.Request(parameters=parameters)
+
+
 def run_apply_advice(args):
     """Set the advised (or the given) primary damping ratio; returns the exit code."""
     import rclpy  # noqa: F401 - first: a missing ROS gives the one-line install hint
     from diagnostic_msgs.msg import DiagnosticArray
-    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
 
     from vt_dynamics.ros.background import InProcessNode
@@ -66,6 +96,7 @@ def run_apply_advice(args):
         raise CliError(f'--ratio must be a positive damping ratio, got {args.ratio!r}')
     namespace = normalise_namespace(args.namespace)
     target = contract.absolute(args.node, namespace)
+    _request(target, 1.0, args.key_file)  # an unusable key file fails before any wait
     status_name = f'{contract.status_prefix(namespace, args.monitor)}: axle {ADVISED_AXLE}'
     statuses = {}
 
@@ -78,7 +109,8 @@ def run_apply_advice(args):
     try:
         ros.node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS_TOPIC,
                                      on_diagnostics, 50)
-        client = ros.node.create_client(SetParameters, f'{target}/set_parameters')
+        service = 'signed_set_parameters' if args.key_file else 'set_parameters'
+        client = ros.node.create_client(SetParameters, f'{target}/{service}')
         deadline = time.monotonic() + args.timeout
         if args.ratio is None:
             if not ros.wait_until(lambda: _advice(statuses, status_name) is not None,
@@ -91,14 +123,14 @@ def run_apply_advice(args):
         else:
             ratio, source = args.ratio, 'given'
         if not client.wait_for_service(timeout_sec=max(deadline - time.monotonic(), 0.1)):
-            raise CliError(f'no parameter service {target}/set_parameters (is the dynamics '
-                           'node running?)')
-        request = SetParameters.Request(parameters=[Parameter(
-            name='primary_damping_ratio', value=ParameterValue(
-                type=ParameterType.PARAMETER_DOUBLE, double_value=float(ratio)))])
+            raise CliError(f'no parameter service {target}/{service} (is the dynamics '
+                           'node running' + (" with parameter_changes = 'advisor'?)"
+                                             if args.key_file else '?)'))
+        # Signed last: the nonce is the wall clock, checked against the node's.
+        request = _request(target, ratio, args.key_file)
         future = client.call_async(request)
         if not ros.wait_until(future.done, timeout_s=max(deadline - time.monotonic(), 1.0)):
-            raise CliError(f'{target}/set_parameters did not answer')
+            raise CliError(f'{target}/{service} did not answer')
         result = future.result().results[0]
         if not result.successful:
             raise CliError(f'{target} refused primary_damping_ratio = {ratio!r}: '

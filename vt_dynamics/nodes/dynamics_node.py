@@ -37,6 +37,7 @@ from vt_dynamics.model.engine import DEFAULT_SUBSTEPS, MAX_SUBSTEPS, StreamingEn
 from vt_dynamics.model.engine import INPUT_LOST, InputLimits, REJECTION_KINDS, RESYNC_KINDS
 from vt_dynamics.model.parameters import ParameterError
 from vt_dynamics.nodes.options import declare_options, Option
+from vt_dynamics.nodes.parameter_guard import GUARD_OPTIONS, ParameterGuard
 from vt_dynamics.nodes.rate_diagnostics import InputRateDiagnostics, RATE_OPTIONS
 from vt_dynamics.nodes.ros_parameters import declare_vehicle_parameters
 from vt_dynamics.nodes.ros_parameters import touches_vehicle_parameters
@@ -98,6 +99,7 @@ _OPTIONS = {
                    'input_lost'),
     **_qos_options('output', contract.FORCE_TOPIC_FAMILY, 'lossless: publishing waits for the '
                    'slowest keep_all reader, which holds back the input in turn'),
+    **GUARD_OPTIONS,
 }
 
 
@@ -203,6 +205,8 @@ class DynamicsNode(Node):
         self._service = None
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        # After every declaration and the model's callback: refused changes never reach it.
+        self.parameter_guard = ParameterGuard(self)
         self.create_timer(diagnostics_period_s, self._publish_diagnostics)
         self.get_logger().info(
             f'{contract.READY_LOG}{INPUT_TOPIC} -> {OUTPUT_TOPICS[0]}..4, '
@@ -521,6 +525,7 @@ class DynamicsNode(Node):
         values['acceleration_batch_messages'] = self.acceleration_batch_messages
         values[contract.STATE_FAULTS] = self.state_faults
         values[contract.CONTACT_LOSS_SAMPLES] = self.contact_loss_samples
+        values['parameter_changes_refused'] = self.parameter_guard.refused
         status.values = [KeyValue(key=key, value=str(value)) for key, value in values.items()]
         return status
 

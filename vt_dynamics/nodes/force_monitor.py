@@ -37,6 +37,7 @@ from vt_dynamics.nodes.monitor_outputs import MonitorOutputs
 from vt_dynamics.nodes.monitor_status import MonitorStatus
 from vt_dynamics.nodes.monitor_track import TrackQualityInput
 from vt_dynamics.nodes.options import declare_options, Option
+from vt_dynamics.nodes.parameter_guard import GUARD_OPTIONS, ParameterGuard
 from vt_dynamics.nodes.rate_diagnostics import InputRateDiagnostics, RATE_OPTIONS
 from vt_dynamics.nodes.ros_parameters import (declare_vehicle_parameters,
                                               touches_vehicle_parameters,
@@ -116,6 +117,7 @@ PARAMETERS = {
         "change after); false: for this node's own vehicle parameters"),
     'dynamics_node_name': Option(
         'dynamics_node', "name of the followed dynamics node, in this node's namespace"),
+    **GUARD_OPTIONS,
 }
 
 
@@ -197,6 +199,7 @@ class ForceMonitor(Node):
         self.follower = (ModelFollower(self, value('dynamics_node_name'), self._follow_model)
                          if value('follow_dynamics_node') else None)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.parameter_guard = ParameterGuard(self)  # last: called first, refusals stop there
         if adaptive or self.track is not None or self.comfort is not None:
             self._adapt_qos()
             self.create_timer(QOS_CHECK_PERIOD_S, self._adapt_qos)

@@ -45,6 +45,7 @@ from vt_dynamics.contract import IRREGULARITY_TOPIC, NANOSECONDS_PER_SECOND, TRA
 # The profile and its stamps live in the model layer, shared with `vt-dynamics make-profile`.
 from vt_dynamics.model.profile_source import build_profile, build_schedule, relative_stamps_ns
 from vt_dynamics.nodes.options import declare_options, Option
+from vt_dynamics.nodes.parameter_guard import GUARD_OPTIONS, ParameterGuard
 from vt_dynamics.nodes.runner import run_node
 from vt_dynamics.nodes.streams import publish_until_sent, stream_qos
 
@@ -90,6 +91,7 @@ _PARAMETERS = {
         'keep_last', "QoS history: 'keep_last' or 'keep_all' (lossless: "
         'publishing waits for the slowest keep_all reader; the pace then '
         'falls behind time_scale, never a sample is skipped)'),
+    **GUARD_OPTIONS,
 }
 
 
@@ -158,6 +160,7 @@ class IrregularitySource(Node):
         #: Publishes retried because a keep_all reader held us back.
         self.output_retries = 0
         self._timer = self.create_timer(1.0 / PACING_RATE_HZ, self._on_tick)
+        self.parameter_guard = ParameterGuard(self)  # after every declaration
         self.get_logger().info(
             f'profile of {len(self._chainage)} samples, chainage {chainage[0]:.2f} .. '
             f'{chainage[-1]:.2f} m, {relative_ns[-1] / NANOSECONDS_PER_SECOND:.3f} s of travel '

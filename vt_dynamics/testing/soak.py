@@ -63,7 +63,7 @@ class SoakResult:
 
     @property
     def reached_rate(self):
-        """Simulated seconds per wall second over the run."""
+        """Return the simulated seconds per wall second over the run."""
         return self.simulated_s / self.wall_s if self.wall_s > 0 else float('nan')
 
     def rms_ratios(self):
@@ -163,6 +163,7 @@ def run_soak(env, config):
     env : dict
         Environment of the processes (:func:`vt_dynamics.ros.domain.isolated_ros_env`).
     config : SoakConfig
+        Wall time, pace, folders and measuring periods.
 
     Returns
     -------
