@@ -20,6 +20,7 @@ from vt_dynamics.cli.main import CliError
 from vt_dynamics.io.bags import (bag_topics, BagError, iter_raw_messages, STORAGES,
                                  typestore)
 from vt_dynamics.io.recording import RecordingWriter
+from vt_dynamics.io.recording_stop import RecordingStopped
 # The one settle rule for "matched on our side, give the other side a moment".
 from vt_dynamics.ros.background import InProcessNode
 from vt_dynamics.ros.domain import MATCH_SETTLE_S
@@ -382,9 +383,8 @@ class _Recorder:
                 for topic, index in self.subscriptions.items()}
 
 
-def run_record(args):
-    """Record topics into a bag until interrupted or ``--duration``; returns the exit code."""
-    import rclpy  # noqa: F401 - first: a missing ROS stops before any file is touched
+def _record_output(args):
+    """Check the record options; return the output path, an old bag removed (--overwrite)."""
     from pathlib import Path
     out = Path(args.out)
     if args.duration is not None and not args.duration > 0:
@@ -400,6 +400,13 @@ def run_record(args):
             shutil.rmtree(out)
         else:
             out.unlink()
+    return out
+
+
+def run_record(args):
+    """Record topics into a bag until interrupted or ``--duration``; returns the exit code."""
+    import rclpy  # noqa: F401 - first: a missing ROS stops before any file is touched
+    out = _record_output(args)
     writer = RecordingWriter(out, storage=args.storage)
 
     patterns = list(args.topics) if args.topics else list(CONTRACT_TOPICS)
@@ -408,6 +415,7 @@ def run_record(args):
     recorder = _Recorder(ros.node, writer, patterns, args.qos_history, args.qos_depth)
     started = time.monotonic()
     reported_missing = False
+    stopped = None
     try:
         with _StopFlag() as stop:
             last_flush = last_discovery = started
@@ -432,9 +440,18 @@ def run_record(args):
         lost = recorder.lost()
         writer.set_custom_data(_loss_custom_data(lost))
         recorder.reader.destroy()
+    except RecordingStopped as exc:
+        stopped = exc
     finally:
         ros.close()
-        writer.close()
+        try:
+            writer.close()
+        except RecordingStopped as exc:
+            stopped = exc
+    if stopped is not None:
+        # A full disk: the bag was cut back to its last good flush; one line, exit 1.
+        print(f'record: error: {stopped}', file=sys.stderr, flush=True)
+        return 1
     counts = writer.counts()
     total_lost = sum(lost.values())
     parts = [f'{topic}: {count}' + (f' (lost {lost[topic]})' if lost.get(topic) else '')

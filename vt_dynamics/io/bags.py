@@ -17,6 +17,7 @@ Every failure at this boundary is raised as :class:`BagError` (a ``ValueError``)
 one-line message; rosbags' own exceptions are translated.
 """
 
+import errno
 import os
 from pathlib import Path
 import re
@@ -41,6 +42,11 @@ STORAGES = ('mcap', 'sqlite3')
 BAG_VERSION = 9
 
 _TYPESTORE = None
+
+
+#: errno values of a failed write to the output's filesystem (full, over quota, too large,
+#: read-only): the OSError names no file, so the writers say which bag it was.
+WRITE_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS)
 
 
 class BagError(ValueError):
@@ -160,6 +166,17 @@ class BagWriter:
         self.write_raw(topic, stamp_ns, bytes(typestore().serialize_cdr(message, msgtype)))
 
     def __exit__(self, exc_type, exc, traceback):
+        try:
+            self._finish(exc_type)
+        except OSError as error:
+            exc = error
+        if isinstance(exc, OSError) and exc.errno in WRITE_ERRNOS:
+            # A full disk (its OSError names no file): say which bag, and that none was left.
+            raise BagError(f'cannot write bag {str(self.path)!r}: {_one_line(exc)}; nothing '
+                           'was left there') from None
+        return False
+
+    def _finish(self, exc_type):
         writer, self._writer = self._writer, None
         try:
             if exc_type is not None:

@@ -7,7 +7,10 @@ storage and rewrites ``metadata.yaml`` atomically, so a SIGKILL loses less than 
 period and leaves a bag that reads.
 """
 
+import contextlib
+import errno
 import io
+import sqlite3
 
 from rosbags.interfaces import ConnectionExtRosbag2
 from rosbags.rosbag2 import Writer
@@ -17,7 +20,9 @@ from ruamel.yaml import YAML
 from vt_dynamics import contract
 from vt_dynamics.files import atomic_write
 from vt_dynamics.io.bags import _check_output_path, _storage_plugin, BAG_VERSION, BagError
-from vt_dynamics.io.bags import _one_line, declare_ros_distro, typestore
+from vt_dynamics.io.bags import _one_line, declare_ros_distro, typestore, WRITE_ERRNOS
+from vt_dynamics.io.recording_stop import cut_back_mcap, discard_buffered
+from vt_dynamics.io.recording_stop import MCAP_PROVISIONAL_FOOTER, RecordingStopped, stop_text
 
 #: rosbags' mcap writer closes a chunk by itself above 1 MiB; the recording writer closes it
 #: (and writes a footer) a little before, so that the file never lacks a footer between flushes.
@@ -56,6 +61,12 @@ class RecordingWriter:
             raise BagError(f'cannot create bag {str(self.path)!r}: {_one_line(exc)}') from None
         self._connections = {}
         self._last_stamp_ns = 0
+        #: The last flush whose metadata.yaml reached the disk: (mcap footer position,
+        #: {topic: count}, last bag time [ns]); what a full disk cuts the bag back to.
+        self._committed = (0, {}, 0)
+        #: Set once a write failed for good: the line that says so (no write after it).
+        self.stopped = None
+        self._committed_text = ''
         storage_writer = self._writer.storage
         if storage == 'sqlite3':
             # A transaction larger than the page cache spills into the database file before
@@ -87,16 +98,20 @@ class RecordingWriter:
         Bag times are forced non-decreasing (a clock step back would make an unindexed mcap
         unreadable).
         """
+        if self.stopped:
+            raise RecordingStopped(self.stopped)
         stamp_ns = max(int(stamp_ns), self._last_stamp_ns)
         self._last_stamp_ns = stamp_ns
         storage_writer = self._writer.storage
         if self.storage == 'mcap' and \
                 storage_writer.chunk.bio.tell() + len(data) > _MCAP_CHUNK_LIMIT_BYTES:
-            self._flush_storage()
+            self._guarded(self._flush_storage)
         self._writer.write(self._connections[topic], stamp_ns, data)
 
     def counts(self):
-        """Return ``{topic: messages written}``."""
+        """Return ``{topic: messages written}`` (those the bag keeps, once stopped)."""
+        if self.stopped:
+            return dict(self._committed[1])
         return {topic: self._writer.counts[conn.id] for topic, conn in self._connections.items()}
 
     def _flush_storage(self):
@@ -156,13 +171,76 @@ class RecordingWriter:
         return stream.getvalue()
 
     def flush(self):
-        """Commit what was written so far and rewrite ``metadata.yaml`` atomically."""
-        self._flush_storage()
-        atomic_write(self.path / 'metadata.yaml', self._metadata_text(), durable=True)
+        """
+        Commit what was written so far and rewrite ``metadata.yaml`` atomically.
+
+        Raises
+        ------
+        RecordingStopped
+            A write failed for lack of space (or quota, or a read-only filesystem): the bag
+            was cut back to the last good flush, and the message says what it keeps.
+
+        """
+        if self.stopped:
+            raise RecordingStopped(self.stopped)
+
+        text = self._metadata_text()
+
+        def commit():
+            self._flush_storage()
+            atomic_write(self.path / 'metadata.yaml', text, durable=True)
+        self._guarded(commit)
+        footer_at = self._writer.storage.bio.tell() if self.storage == 'mcap' else 0
+        self._committed = (footer_at, self.counts(), self._last_stamp_ns)
+        self._committed_text = text
+
+    def _guarded(self, write):
+        try:
+            write()
+        except OSError as exc:
+            if exc.errno not in WRITE_ERRNOS:
+                raise
+            self._stop(exc)
+        except sqlite3.OperationalError as exc:
+            # sqlite3 reports a full disk as SQLITE_FULL, not as an OSError.
+            if 'full' not in str(exc):
+                raise
+            self._stop(OSError(errno.ENOSPC, f'No space left on device (sqlite3: {exc})'))
+
+    def _stop(self, error):
+        """Cut the bag back to the last good flush and raise :class:`RecordingStopped`."""
+        storage_writer = self._writer.storage
+        footer_at, counts, last_stamp_ns = self._committed
+        path = storage_writer.path
+        if self.storage == 'mcap':
+            discard_buffered(storage_writer.bio)
+            cut_back_mcap(path, footer_at)
+            size_bytes = footer_at + len(MCAP_PROVISIONAL_FOOTER)
+        else:
+            # sqlite3 rolled the failed transaction back: the database is the last commit.
+            with contextlib.suppress(Exception):
+                storage_writer.conn.rollback()
+            with contextlib.suppress(Exception):
+                storage_writer.conn.close()
+            size_bytes = path.stat().st_size
+        # Again: a failed close() may have left rosbags' own metadata.yaml half-written.
+        with contextlib.suppress(OSError):
+            atomic_write(self.path / 'metadata.yaml', self._committed_text, durable=True)
+        self.stopped = stop_text(error, path, counts, size_bytes, last_stamp_ns)
+        raise RecordingStopped(self.stopped) from None
 
     def close(self):
         """Finish the bag (mcap summary / sqlite3 commit and final ``metadata.yaml``)."""
+        if self.stopped:
+            return  # cut back to its last good flush, which already reads
         if self._writer.storage is not None:
+            storage_writer = self._writer.storage
             # rosbags writes the final metadata.yaml itself, with its own name as the distro.
-            self._writer.close()
-            declare_ros_distro(self.path / 'metadata.yaml')
+            try:
+                self._writer.close()
+                declare_ros_distro(self.path / 'metadata.yaml')
+            except OSError as exc:
+                if exc.errno not in WRITE_ERRNOS:
+                    raise
+                self._writer.storage = storage_writer
+                self._stop(exc)
