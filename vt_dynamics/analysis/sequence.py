@@ -49,6 +49,9 @@ class SequenceLossCounter:
         self.streams_started = 0
         self.duplicates = 0
         self.missed_at_start = 0
+        #: ``received`` just after the newest writer's first sample (0 before any sample):
+        #: where in the taken samples a new (or restarted) writer began.
+        self.new_stream_at = 0
 
     def observe(self, sequence_number):
         """
@@ -80,6 +83,7 @@ class SequenceLossCounter:
         if best < 0:
             # A new writer; its numbering starts at 1.
             self.streams_started += 1
+            self.new_stream_at = self.received
             self.missed_at_start += sequence_number - 1
             last.append(sequence_number)
             if len(last) > MAX_STREAMS:

@@ -454,7 +454,11 @@ def run_record(args):
         return 1
     counts = writer.counts()
     total_lost = sum(lost.values())
+    # A restarted publisher is a new writer numbering from 1: said, never counted as lost.
+    writers = {topic: recorder.reader.loss[index].streams_started
+               for topic, index in recorder.subscriptions.items()}
     parts = [f'{topic}: {count}' + (f' (lost {lost[topic]})' if lost.get(topic) else '')
+             + (f' ({writers[topic]} writers)' if writers.get(topic, 0) > 1 else '')
              for topic, count in counts.items()]
     print(f'{contract.RECORD_SUMMARY_LOG}{sum(counts.values())} messages to {out}, lost '
           f'{total_lost}: '

@@ -236,13 +236,19 @@ class DynamicsNode(Node):
         if not self._input.wait(timeout_s):
             self._flush_old_accelerations()
             return 0
+        loss = self._input.loss[0]
+        received_before = loss.received
         taken = self._input.take(0, TAKE_BATCH)
+        # A writer after the first (a restarted source): its samples continue nothing.
+        new_writer_at = (loss.new_stream_at - received_before - 1
+                         if loss.streams_started > 1 else -1)
         samples = []  # decoded (stamp, chainage, z) since the last loss mark
-        for data, lost_before in taken:
-            if lost_before:
+        for index, (data, lost_before) in enumerate(taken):
+            if lost_before or index == new_writer_at:
                 self._run_guarded(self._process_many, samples)
                 samples = []
-                self._run_guarded(self._note_input_lost, lost_before)
+                self._run_guarded(self._note_input_lost if lost_before
+                                  else self._note_new_writer, lost_before)
             try:
                 stamp_ns, chainage_m, _, z_up_m = decode_point_stamped(data)
             except CdrError as exc:
@@ -290,6 +296,16 @@ class DynamicsNode(Node):
         self._flush_accelerations()  # the segment ends here
         self._last_step_ns = self._next_publish_ns = None
         self._waiting_logged = self._synchronised_logged = False
+
+    def _note_new_writer(self, _):
+        """Re-synchronise on a new input writer's first sample, as a fresh engine would."""
+        self._flush_accelerations()  # the segment ends here
+        self.engine.reset()
+        self._last_step_ns = self._next_publish_ns = None
+        self._waiting_logged = self._synchronised_logged = False
+        self.get_logger().warning(
+            f'a new writer on {INPUT_TOPIC} (writer {self._input.loss[0].streams_started}, its '
+            'sequence numbers start again): re-synchronising from its first sample')
 
     def _process(self, stamp_ns, chainage_m, z_up_m):
         """Push one sample (scalars) or consecutive samples (lists); publish what follows."""
@@ -519,6 +535,7 @@ class DynamicsNode(Node):
         # publish (the executor runs then) must not count the samples still being processed.
         values[contract.INPUT_RECEIVED] = self.processed_inputs
         values[contract.INPUT_MISSED_AT_START] = self._input.loss[0].missed_at_start
+        values['input_writers'] = self._input.loss[0].streams_started
         values[contract.MALFORMED_INPUTS] = self.malformed_inputs
         values[contract.OUTPUT_RETRIES] = self.output_retries
         values[contract.BATCH_MESSAGES] = self.batch_messages

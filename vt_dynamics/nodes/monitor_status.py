@@ -159,6 +159,8 @@ class MonitorStatus:
             'lost_samples': lost,
             contract.INPUT_LOST: input_lost,
             'input_messages': sum(loss.received for loss in m.forces.loss),
+            # Writers seen per topic: a restarted node is a new writer numbering from 1.
+            'input_writers': max(loss.streams_started for loss in m.forces.loss),
             'input_topics': ','.join(m.forces.topics),
             'input_reliability': ','.join(m.forces.reliability(index)
                                           for index in range(len(m.forces.topics))),

@@ -171,14 +171,16 @@ class FoxgloveView(InProcessNode):
 
     def summary(self):
         """
-        Return ``{topic: {'forwarded': n, 'lost': n, 'missed_at_start': n}}``.
+        Return ``{topic: {'forwarded': n, 'lost': n, 'missed_at_start': n, 'writers': n}}``.
 
         ``lost``: samples missing between received ones (from the publication sequence
-        numbers); ``missed_at_start``: published before this view matched the writer.
+        numbers); ``missed_at_start``: published before this view matched the writer;
+        ``writers``: writers seen (a restarted publisher is a new one, numbering from 1).
         """
         return {topic: {'forwarded': self.forwarded[index],
                         'lost': self.reader.loss[index].lost,
-                        'missed_at_start': self.reader.loss[index].missed_at_start}
+                        'missed_at_start': self.reader.loss[index].missed_at_start,
+                        'writers': self.reader.loss[index].streams_started}
                 for index, (topic, _) in enumerate(self.topics)}
 
     def summary_line(self):
@@ -188,6 +190,7 @@ class FoxgloveView(InProcessNode):
         lost = sum(entry['lost'] for entry in summary.values())
         parts = [f'{topic}: {entry["forwarded"]}'
                  + (f' (lost {entry["lost"]})' if entry['lost'] else '')
+                 + (f' ({entry["writers"]} writers)' if entry['writers'] > 1 else '')
                  for topic, entry in summary.items() if entry['forwarded'] or entry['lost']]
         return (f'{contract.VIEW_SUMMARY_LOG}{total} messages, lost {lost}: '
                 + (', '.join(parts) or 'no messages'))

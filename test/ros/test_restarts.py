@@ -1,0 +1,197 @@
+"""
+Processes that die and are started again (as a supervisor or a launch ``respawn`` does).
+
+SIGKILL, mid-run: the dynamics node (the monitor, ``record`` and ``view`` keep running and take
+the new node's output), the monitor (the node and the recorder do not notice; the new monitor
+counts what it joined late for), and the source (the node re-synchronises on the new writer).
+
+How a restart is told apart from loss: every DDS writer numbers its samples 1, 2, 3 ...; a
+restarted process is a new writer, whose numbers start again at 1. A number below every
+number seen so far therefore starts a new stream (``input_writers`` / ``N writers``), not a
+loss; what a reader missed of a writer before its first sample arrived is
+``missed_at_start``; samples missing between two numbers of one writer are ``lost``. The output
+steps that a dead node never computed are no transport loss: the monitor counts them from the
+stamps (``gaps`` and ``lost_samples``, or a ``restart`` beyond its ``max_gap_s``).
+"""
+
+import re
+import signal
+import time
+
+import numpy as np
+from vt_dynamics import contract
+from vt_dynamics.analysis.measure import latest_status_values
+from vt_dynamics.io.bags import read_raw_topic
+from vt_dynamics.io.cdr import decode_force_batch
+
+SPEED_MPS = 250.0 / 3.6
+PERIOD_NS = 1_000_000
+NODE_STATUS = 'dynamics_node' + contract.NODE_STATUS_SUFFIX
+#: The monitor takes a node down-time of a few seconds as a gap it counts (not a restart).
+MONITOR = {'max_gap_s': 60.0, 'diagnostics_period_s': 0.5, 'stale_timeout_s': 0.5}
+NODE = {'diagnostics_period_s': 0.5}
+
+
+def _source(start_node, length_m, **params):
+    return start_node('irregularity_source', params={
+        'length_m': float(length_m), 'speed_mps': SPEED_MPS, 'wait_for_subscribers': 1,
+        **params})
+
+
+def _values(diagnostics, name):
+    return latest_status_values(diagnostics.messages(), name) or {}
+
+
+def _batch_stamps(bag):
+    """Return the step stamps [ns] of the recorded force batches, and the message count."""
+    _, messages = read_raw_topic(bag, contract.BAG_BATCH_TOPIC, contract.BATCH_TYPE)
+    stamps = [stamp for data in messages for stamp in decode_force_batch(bytes(data))[0]]
+    return np.array(stamps, dtype=np.int64), len(messages)
+
+
+def _stop(process):
+    process.send_signal(signal.SIGINT)
+    return process.wait(timeout_s=20.0)
+
+
+def test_dynamics_node_killed_and_restarted(start_node, ros_probe, tmp_path):
+    diagnostics = ros_probe.collect(contract.DIAGNOSTICS_TOPIC, contract.DIAGNOSTICS_TYPE)
+    monitor = start_node('force_monitor', params=MONITOR)
+    monitor.wait_for_log('ready', 30)
+    # The batch topic: always published (a per-axle topic only while a reader is matched,
+    # which a restarted node's writers each become at their own moment).
+    recorder = start_node('vt-dynamics', ['record', str(tmp_path / 'bag'), '--topics',
+                                          contract.BAG_BATCH_TOPIC])
+    view = start_node('vt-dynamics', ['view', '--port', '0'])
+    view.wait_for_log('ws://', 30)
+    first = start_node('dynamics_node', params=NODE)
+    first.wait_for_log('ready', 30)
+    recorder.wait_for_log(f'recording {contract.BAG_BATCH_TOPIC}', 30)
+    # 25 s of track at real time: the node is killed after about 5 s of forces.
+    source = _source(start_node, 25 * SPEED_MPS)
+    assert ros_probe.wait_until(lambda: int(_values(diagnostics, NODE_STATUS).get(
+        contract.PUBLISHED_STEPS, 0)) > 5000, timeout_s=30)
+    first.send_signal(signal.SIGKILL)
+    assert first.wait(timeout_s=10) == -signal.SIGKILL
+    time.sleep(1.0)
+    second = start_node('dynamics_node', params=NODE)
+    second.wait_for_log('ready', 30)
+    assert ros_probe.wait_until(lambda: 'synchronised' in second.log_text() or int(
+        _values(diagnostics, NODE_STATUS).get(contract.PUBLISHED_STEPS, 0)) > 1000, 30)
+
+    received = []
+
+    def settled():
+        # The monitor's count no longer grows (over two of its 0.5 s statuses).
+        received.append(_values(diagnostics, 'force_monitor: axle 1').get(contract.RECEIVED))
+        time.sleep(0.6)
+        return len(received) > 2 and received[-1] == received[-3]
+    # The source's 25 s run out; then everything the second node published has arrived.
+    assert ros_probe.wait_until(lambda: 'end of profile' in source.log_text(), timeout_s=60)
+    time.sleep(2.0)
+    assert ros_probe.wait_until(settled, timeout_s=30), _values(diagnostics, NODE_STATUS)
+    # None of the consumers restarted: the same processes, still running.
+    assert monitor.is_running() and recorder.is_running() and view.is_running()
+    node = _values(diagnostics, NODE_STATUS)
+    axle = _values(diagnostics, 'force_monitor: axle 1')
+    stream = _values(diagnostics, 'force_monitor: stream')
+    assert _stop(recorder) == 0 and _stop(view) == 0
+    stamps, n_messages = _batch_stamps(tmp_path / 'bag')
+    jumps = np.flatnonzero(np.diff(stamps) != PERIOD_NS)
+    # One hole in the output grid: the steps the dead node never computed.
+    assert jumps.size == 1, stamps[jumps]
+    missed_steps = int((stamps[jumps[0] + 1] - stamps[jumps[0]]) // PERIOD_NS) - 1
+    print(f'node down: {missed_steps} output steps never computed; second node: '
+          f'{node[contract.PUBLISHED_STEPS]} steps, input_missed_at_start '
+          f'{node[contract.INPUT_MISSED_AT_START]}')
+    assert (stamps[jumps[0] + 1] - stamps[jumps[0]]) % PERIOD_NS != 0 or missed_steps > 0
+    # The second node published exactly what was recorded after the hole.
+    assert stamps.size - (jumps[0] + 1) == int(node[contract.PUBLISHED_STEPS])
+    # record: two writers per topic, nothing lost in transport.
+    summary = [line for line in recorder.log_text().splitlines()
+               if line.startswith(contract.RECORD_SUMMARY_LOG)][-1]
+    assert ', lost 0:' in summary and '(2 writers)' in summary, summary
+    # The monitor: every recorded step received, the hole counted as one gap of those steps.
+    assert int(axle[contract.RECEIVED]) == stamps.size, (axle, stamps.size)
+    assert axle['gaps'] == '1' and axle['restarts'] == '0', {
+        key: axle[key] for key in ('gaps', 'restarts', 'lost_samples', 'received')}
+    # A hole whose length is not a whole number of periods (a new grid) rounds down.
+    assert int(axle['lost_samples']) in (missed_steps, missed_steps + 1), (axle, missed_steps)
+    assert axle[contract.INPUT_LOST] == '0' and stream['input_writers'] == '2', stream
+    # The second node joined the source's stream late: what it missed is said, not lost.
+    assert int(node[contract.INPUT_MISSED_AT_START]) > 0 and node[contract.INPUT_LOST] == '0'
+    # view: the same counts, two writers.
+    line = [line for line in view.log_text().splitlines()
+            if line.startswith(contract.VIEW_SUMMARY_LOG)][-1]
+    topic = contract.BAG_BATCH_TOPIC
+    assert re.search(rf'{topic}: {n_messages} \(2 writers\)', line), (line, n_messages)
+
+
+def test_monitor_killed_and_restarted(start_node, ros_probe):
+    diagnostics = ros_probe.collect(contract.DIAGNOSTICS_TOPIC, contract.DIAGNOSTICS_TYPE)
+    first = start_node('force_monitor', params=MONITOR)
+    first.wait_for_log('ready', 30)
+    node = start_node('dynamics_node', params=NODE)
+    node.wait_for_log('ready', 30)
+    source = _source(start_node, 20 * SPEED_MPS)
+    assert ros_probe.wait_until(lambda: int(_values(diagnostics, 'force_monitor: stream').get(
+        contract.RECEIVED, 0)) > 2000, timeout_s=30)
+    first.send_signal(signal.SIGKILL)
+    assert first.wait(timeout_s=10) == -signal.SIGKILL
+    time.sleep(1.0)
+    second = start_node('force_monitor', params=MONITOR)
+    second.wait_for_log('ready', 30)
+    assert ros_probe.wait_until(lambda: 'end of profile' in source.log_text(), timeout_s=60)
+
+    def settled():
+        stream = _values(diagnostics, 'force_monitor: stream')
+        axle = _values(diagnostics, 'force_monitor: axle 1')
+        values = _values(diagnostics, NODE_STATUS)
+        return int(stream.get('input_messages', -1)) + int(
+            axle.get(contract.INPUT_MISSED_AT_START, 0)) == int(
+            values.get(contract.BATCH_MESSAGES, -2))
+    assert ros_probe.wait_until(settled, timeout_s=30), (
+        {key: value for key, value in _values(diagnostics, 'force_monitor: stream').items()
+         if 'input' in key}, _values(diagnostics, NODE_STATUS).get(contract.BATCH_MESSAGES))
+    stream = _values(diagnostics, 'force_monitor: stream')
+    axle = _values(diagnostics, 'force_monitor: axle 1')
+    values = _values(diagnostics, NODE_STATUS)
+    print(f"new monitor: {stream['input_messages']} batch messages taken, "
+          f"{axle[contract.INPUT_MISSED_AT_START]} missed at start, node published "
+          f"{values[contract.BATCH_MESSAGES]}")
+    # The node never noticed: one run, no loss, no state fault; it kept publishing.
+    assert node.is_running() and values[contract.INPUT_LOST] == '0'
+    assert values[contract.STATE_FAULTS] == '0' and values['input_writers'] == '1'
+    # The new monitor joined late: it says how much it missed, and lost nothing after.
+    assert int(axle[contract.INPUT_MISSED_AT_START]) > 0
+    assert stream[contract.INPUT_LOST] == '0' and stream['input_writers'] == '1', stream
+
+
+def test_source_killed_and_restarted(start_node, ros_probe):
+    diagnostics = ros_probe.collect(contract.DIAGNOSTICS_TOPIC, contract.DIAGNOSTICS_TYPE)
+    node = start_node('dynamics_node', params=NODE)
+    node.wait_for_log('ready', 30)
+    first = _source(start_node, 30 * SPEED_MPS)
+    assert ros_probe.wait_until(lambda: int(_values(diagnostics, NODE_STATUS).get(
+        contract.PUBLISHED_STEPS, 0)) > 2000, timeout_s=30)
+    first.send_signal(signal.SIGKILL)
+    assert first.wait(timeout_s=10) == -signal.SIGKILL
+    before = int(_values(diagnostics, NODE_STATUS)[contract.ACCEPTED])
+    # The same profile again from its start: chainage runs back, the stamps jump ahead.
+    second = _source(start_node, 4 * SPEED_MPS)
+    assert ros_probe.wait_until(lambda: 'end of profile' in second.log_text(), timeout_s=60)
+    n_second = int(re.search(r'published (\d+) samples', second.log_text()).group(1))
+
+    def settled():
+        values = _values(diagnostics, NODE_STATUS)
+        return values.get('input_writers') == '2' and int(values[contract.ACCEPTED]) >= \
+            before + n_second - 10
+    assert ros_probe.wait_until(settled, timeout_s=30), _values(diagnostics, NODE_STATUS)
+    values = _values(diagnostics, NODE_STATUS)
+    print({key: values[key] for key in ('accepted', 'chainage_backwards', 'stamp_backwards',
+                                        'input_writers', contract.INPUT_LOST)})
+    assert 'a new writer on' in node.log_text(), node.log_text()[-1000:]
+    # Every sample of the new writer taken as a new segment: none rejected as running back.
+    assert values['chainage_backwards'] == '0' and values['stamp_backwards'] == '0', values
+    assert values[contract.INPUT_LOST] == '0' and values[contract.STATE_FAULTS] == '0'
+    assert values['synchronised'] == 'True'
