@@ -23,6 +23,11 @@ def register(subparsers):
         description='Forward the force, RMS, spectrum and diagnostics topics of one vehicle '
                     'to a Foxglove WebSocket server (ros2msg schemas, CDR) until Ctrl-C.')
     add_view_arguments(parser)
+    parser.add_argument('--tls-cert', metavar='CERT.pem', default=None,
+                        help='serve wss:// (TLS) with this PEM certificate (chain); needs '
+                             '--tls-key')
+    parser.add_argument('--tls-key', metavar='KEY.pem', default=None,
+                        help='the PEM private key of --tls-cert')
     parser.add_argument('--namespace', default='/',
                         help='namespace of the vehicle (default /; e.g. /train_1)')
     parser.set_defaults(func=run_view)
@@ -37,7 +42,25 @@ def add_view_arguments(parser):
                         help=f'WebSocket port (default {DEFAULT_PORT}; 0: any free port)')
 
 
-def start_view(host, port, namespace='/', domain_id=None):
+def read_tls(cert_path, key_path):
+    """Return ``(certificate, key)`` PEM bytes of --tls-cert / --tls-key, or None for neither."""
+    if cert_path is None and key_path is None:
+        return None
+    if cert_path is None or key_path is None:
+        raise CliError('--tls-cert and --tls-key go together (a certificate and its key)')
+    pems = []
+    for option, path in (('--tls-cert', cert_path), ('--tls-key', key_path)):
+        try:
+            with open(path, 'rb') as handle:
+                pems.append(handle.read())
+        except OSError as exc:
+            raise CliError(f'{option} {path!r}: {exc.strerror}') from None
+        if b'-----BEGIN' not in pems[-1]:
+            raise CliError(f'{option} {path!r} is not a PEM file')
+    return tuple(pems)
+
+
+def start_view(host, port, namespace='/', domain_id=None, tls=None):
     """
     Start a :class:`FoxgloveView`; returns it.
 
@@ -55,7 +78,7 @@ def start_view(host, port, namespace='/', domain_id=None):
         raise CliError(f'--port = {port} must be in 0..65535')
     from vt_dynamics.ros.foxglove_view import FoxgloveView
     try:
-        return FoxgloveView(domain_id, namespace, host, port)
+        return FoxgloveView(domain_id, namespace, host, port, tls=tls)
     except RuntimeError as exc:  # the server could not bind (port in use, bad address)
         raise CliError(f'cannot start the Foxglove server on {host}:{port}: {exc}') from None
 
@@ -63,7 +86,8 @@ def start_view(host, port, namespace='/', domain_id=None):
 def run_view(args):
     """Forward until Ctrl-C / SIGTERM; returns 0."""
     from vt_dynamics.cli.bag_commands import _StopFlag
-    view = start_view(args.host, args.port, args.namespace)
+    view = start_view(args.host, args.port, args.namespace,
+                      tls=read_tls(args.tls_cert, args.tls_key))
     try:
         print(f'{contract.READY_LOG}Foxglove WebSocket server at {view.url}: open it in the '
               f'Foxglove app ({len(view.topics)} channels, namespace {args.namespace})',

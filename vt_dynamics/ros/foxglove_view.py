@@ -82,6 +82,9 @@ class FoxgloveView(InProcessNode):
         Where the server listens (port 0: any free port, see :attr:`port`).
     localhost : bool
         Restrict DDS discovery of this process to localhost.
+    tls : tuple of bytes, optional
+        ``(certificate, private key)`` in PEM: serve ``wss://`` (foxglove-sdk ``tls_cert`` /
+        ``tls_key``).
 
     Call :meth:`pump` in a loop (the caller's thread takes the samples: no executor, no
     callbacks), or :meth:`start_pumping` for a thread of its own.
@@ -89,7 +92,7 @@ class FoxgloveView(InProcessNode):
     """
 
     def __init__(self, domain_id=None, namespace='/', host='127.0.0.1', port=8765,
-                 localhost=False):
+                 localhost=False, tls=None):
         import foxglove  # first: without the [viewer] extra nothing is started
         if not namespace.startswith('/'):
             raise ValueError(f'namespace {namespace!r} must start with /')
@@ -107,13 +110,16 @@ class FoxgloveView(InProcessNode):
         super().__init__(domain_id, 'vt_dynamics_view', executor=None, localhost=localhost,
                          spin_thread=False)
         try:
+            # tls: (certificate, key) PEM bytes: the server then speaks wss:// only.
+            cert, key = tls if tls is not None else (None, None)
             self.server = foxglove.start_server(
                 name=SERVER_NAME, host=host, port=port, context=self._foxglove,
-                message_backlog_size=CLIENT_BACKLOG)
+                message_backlog_size=CLIENT_BACKLOG, tls_cert=cert, tls_key=key)
         except BaseException:
             super().close()
             raise
         self.host = host
+        self.scheme = 'ws' if tls is None else 'wss'
 
     def create_entities(self, node):
         """Create the raw subscriptions, reliable until a publisher says otherwise."""
@@ -131,8 +137,8 @@ class FoxgloveView(InProcessNode):
 
     @property
     def url(self):
-        """``ws://host:port`` of the server."""
-        return f'ws://{self.host}:{self.port}'
+        """``ws://host:port`` of the server (``wss://`` with TLS)."""
+        return f'{self.scheme}://{self.host}:{self.port}'
 
     def pump(self, timeout_s):
         """Wait up to ``timeout_s`` for samples and forward what is ready; returns how many."""
