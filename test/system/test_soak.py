@@ -1,6 +1,9 @@
 """
 Soak: a long real-time HIL run (default 30 minutes, ``VT_SOAK_S`` seconds): zero loss, flat memory.
 
+And the flow-controlled chain source -> node -> monitor -> record at 10x real time
+(``VT_SOAK_CHAIN_S`` seconds, default 180; the 30-minute run is ``benchmarks/bench_soak.py``).
+
 Marked ``soak`` (excluded from ``make test``; ``make test-all`` or ``pytest -m soak`` runs it).
 The RSS of each node is sampled every few seconds; after the warm-up its least-squares slope
 must be small enough that the growth over the whole run stays under a few MiB.
@@ -12,6 +15,7 @@ import numpy as np
 import pytest
 
 from vt_dynamics.testing.hil import HilRun, ore_profile, reference_run, rss_slope
+from vt_dynamics.testing.soak import run_soak, SoakConfig
 
 pytestmark = pytest.mark.soak
 
@@ -54,3 +58,22 @@ def test_soak_real_time_zero_loss_flat_memory(tmp_path):
     print(f'RSS series: {tmp_path}/rss_*.csv')
     assert report.lost == 0, report.format_table()
     assert all(value < MAX_GROWTH_BYTES for value in growth.values()), growth
+
+
+#: Wall time of the flow-controlled chain soak [s] (issue 22: 1800 s at 10x in the benchmark).
+CHAIN_SOAK_S = float(os.environ.get('VT_SOAK_CHAIN_S', '180'))
+
+
+def test_soak_flow_controlled_chain_at_ten_times_real_time(ros_env, tmp_path):
+    """Source -> node -> monitor -> record, keep-all: no loss, RMS at sigma_Q, flat RSS."""
+    config = SoakConfig(wall_s=CHAIN_SOAK_S, time_scale=10.0, log_dir=tmp_path,
+                        out_bag=tmp_path / 'bag', meter_period_s=2.0,
+                        warm_up_s=min(60.0, CHAIN_SOAK_S / 3))  # issue 22: the first minute
+    result = run_soak(ros_env, config)
+    growth = result.rss_growth(config.warm_up_s)
+    print(f'\n{result.simulated_s:.0f} s simulated in {result.wall_s:.0f} s '
+          f'({result.reached_rate:.2f}x); losses {result.losses()}; RMS / sigma_Q '
+          f'{result.rms_ratios()}; RSS growth {growth}')
+    assert all(value == 0 for value in result.losses().values()), result.losses()
+    assert all(abs(ratio - 1.0) < 0.01 for ratio in result.rms_ratios()), result.rms_ratios()
+    assert all(value < 0.05 for value in growth.values()), growth
