@@ -172,9 +172,9 @@ def test_monitor_killed_and_restarted(start_node, ros_probe):
     stream = _values(diagnostics, 'force_monitor: stream')
     axle = _values(diagnostics, 'force_monitor: axle 1')
     values = _values(diagnostics, NODE_STATUS)
-    print(f"new monitor: {stream['input_messages']} batch messages taken, "
-          f"{axle[contract.INPUT_MISSED_AT_START]} missed at start, node published "
-          f"{values[contract.BATCH_MESSAGES]}")
+    taken, missed = stream['input_messages'], axle[contract.INPUT_MISSED_AT_START]
+    print(f'new monitor: {taken} batch messages taken, {missed} missed at start, node '
+          f'published {values[contract.BATCH_MESSAGES]}')
     # The node never noticed: one run, no loss, no state fault; it kept publishing.
     assert node.is_running() and values[contract.INPUT_LOST] == '0'
     assert values[contract.STATE_FAULTS] == '0' and values['input_writers'] == '1'

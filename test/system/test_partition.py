@@ -16,8 +16,8 @@ import time
 
 import numpy as np
 import pytest
-from vt_dynamics import contract
 from rosbags.highlevel import AnyReader
+from vt_dynamics import contract
 from vt_dynamics.io.bags import read_raw_topic, typestore
 from vt_dynamics.io.cdr import decode_force_batch
 from vt_dynamics.model.engine import StreamingEngine
@@ -55,7 +55,7 @@ def expected_input():
 
 
 def _fresh(samples, start, count):
-    """Forces of a fresh engine fed ``samples`` from index ``start``: (stamps, forces)."""
+    """Return (stamps, forces) of a fresh engine fed ``samples`` from index ``start``."""
     engine = StreamingEngine(VehicleTrackParameters())
     output = engine.push(*(column[start:start + count + 2000] for column in samples))
     return output.stamps_ns[:count], output.forces_n[:count]

@@ -13,6 +13,8 @@ transaction back by itself; the database then holds the last committed flush.
 import contextlib
 import os
 
+from vt_dynamics.contract import NANOSECONDS_PER_SECOND
+
 #: An mcap footer without a summary (opcode, length, summary start 0, summary offset start 0,
 #: summary crc 0) and the closing magic: readers then scan the records.
 MCAP_PROVISIONAL_FOOTER = b'\x02' + (20).to_bytes(8, 'little') + bytes(20) + b'\x89MCAP\x30\r\n'
@@ -76,6 +78,7 @@ def stop_text(error, storage_path, counts, size_bytes, last_stamp_ns):
     except OSError:
         free = ''
     reason = error.strerror or str(error)
-    until = (f' up to bag time {last_stamp_ns / 1e9:.3f} s' if kept else '')
+    seconds = last_stamp_ns / NANOSECONDS_PER_SECOND
+    until = f' up to bag time {seconds:.3f} s' if kept else ''
     return (f'{reason} writing {storage_path}{free}: stopped recording; the bag keeps '
             f'{kept} messages ({size_bytes} bytes){until}, as of its last flush, and reads')

@@ -26,6 +26,7 @@ import time
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import SetParameters
 
+from vt_dynamics.contract import NANOSECONDS_PER_SECOND
 from vt_dynamics.nodes.options import Option
 
 #: The modes of ``parameter_changes``.
@@ -151,7 +152,7 @@ class ParameterGuard:
         """Return None for a valid signed request, else the reason it is refused."""
         if not isinstance(nonce, int) or not isinstance(signature, str):
             return f'a signed request needs {NONCE} (integer) and {SIGNATURE} (string)'
-        if abs(nonce - time.time_ns()) > NONCE_WINDOW_S * 1e9:
+        if abs(nonce - time.time_ns()) > NONCE_WINDOW_S * NANOSECONDS_PER_SECOND:
             return (f"{NONCE} is more than {NONCE_WINDOW_S:g} s away from this node's clock "
                     '(a stale or replayed request, or unsynchronised clocks)')
         if nonce <= self._last_nonce:

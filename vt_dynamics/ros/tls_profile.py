@@ -63,7 +63,7 @@ def tls_tcp_profile(files, role, listening_port=None, server=None):
                      for mode in ('VERIFY_PEER', 'VERIFY_FAIL_IF_NO_PEER_CERT'))
     options = ''.join(f'<option>{option}</option>' for option in (
         'DEFAULT_WORKAROUNDS', 'NO_COMPRESSION', 'NO_SSLV2', 'NO_SSLV3'))
-    return f'''<?xml version="1.0" encoding="UTF-8" ?>
+    return f"""<?xml version="1.0" encoding="UTF-8" ?>
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
  <profiles>
   <transport_descriptors>
@@ -90,4 +90,4 @@ def tls_tcp_profile(files, role, listening_port=None, server=None):
   </participant>
  </profiles>
 </dds>
-'''
+"""
