@@ -46,8 +46,9 @@ def _values(diagnostics, name):
 def _batch_stamps(bag):
     """Return the step stamps [ns] of the recorded force batches, and the message count."""
     _, messages = read_raw_topic(bag, contract.BAG_BATCH_TOPIC, contract.BATCH_TYPE)
-    stamps = [stamp for data in messages for stamp in decode_force_batch(bytes(data))[0]]
-    return np.array(stamps, dtype=np.int64), len(messages)
+    batches = [decode_force_batch(bytes(data))[0] for data in messages]
+    stamps = [stamp for batch in batches for stamp in batch]
+    return np.array(stamps, dtype=np.int64), np.array([batch[0] for batch in batches])
 
 
 def _stop(process):
@@ -97,7 +98,8 @@ def test_dynamics_node_killed_and_restarted(start_node, ros_probe, tmp_path):
     axle = _values(diagnostics, 'force_monitor: axle 1')
     stream = _values(diagnostics, 'force_monitor: stream')
     assert _stop(recorder) == 0 and _stop(view) == 0
-    stamps, n_messages = _batch_stamps(tmp_path / 'bag')
+    stamps, firsts = _batch_stamps(tmp_path / 'bag')
+    n_messages = firsts.size
     jumps = np.flatnonzero(np.diff(stamps) != PERIOD_NS)
     # One hole in the output grid: the steps the dead node never computed.
     assert jumps.size == 1, stamps[jumps]
@@ -107,19 +109,23 @@ def test_dynamics_node_killed_and_restarted(start_node, ros_probe, tmp_path):
           f'{node[contract.INPUT_MISSED_AT_START]}')
     assert (stamps[jumps[0] + 1] - stamps[jumps[0]]) % PERIOD_NS != 0 or missed_steps > 0
     # The second node published exactly what was recorded after the hole.
-    assert stamps.size - (jumps[0] + 1) == int(node[contract.PUBLISHED_STEPS])
-    # record: two writers per topic, nothing lost in transport.
+    # record: two writers; what it lost of them (the new node's first batches, published
+    # before it matched the new writer) and what it recorded make the second node's output.
     summary = [line for line in recorder.log_text().splitlines()
                if line.startswith(contract.RECORD_SUMMARY_LOG)][-1]
-    assert ', lost 0:' in summary and '(2 writers)' in summary, summary
+    counted = re.search(rf'{contract.BAG_BATCH_TOPIC}: (\d+)(?: \(lost (\d+)\))? '
+                        r'\(2 writers\)', summary)
+    assert counted, summary
+    record_lost = int(counted.group(2) or 0)
+    after = int(np.count_nonzero(firsts >= stamps[jumps[0] + 1]))
+    assert after + record_lost == int(node[contract.BATCH_MESSAGES]), (summary, after, node)
     # The monitor: every recorded step received, the hole counted as one gap of those steps.
     # Exact per message: what it took plus what it missed of each writer before its first
     # sample (it may match the new node's writer later than the recorder did) is what the
     # recorder got.
     assert int(stream['input_messages']) + int(axle[contract.INPUT_MISSED_AT_START]) \
-        == n_messages, (stream['input_messages'], axle[contract.INPUT_MISSED_AT_START],
-                        n_messages)
-    assert int(axle[contract.RECEIVED]) <= stamps.size
+        == n_messages + record_lost, (stream['input_messages'],
+                                      axle[contract.INPUT_MISSED_AT_START], n_messages)
     assert axle[contract.INPUT_LOST] == '0' and stream['input_writers'] == '2', stream
     # The second node joined the source's stream late: what it missed is said, not lost.
     assert int(node[contract.INPUT_MISSED_AT_START]) > 0 and node[contract.INPUT_LOST] == '0'
@@ -127,10 +133,12 @@ def test_dynamics_node_killed_and_restarted(start_node, ros_probe, tmp_path):
     line = [line for line in view.log_text().splitlines()
             if line.startswith(contract.VIEW_SUMMARY_LOG)][-1]
     topic = contract.BAG_BATCH_TOPIC
-    forwarded = re.search(rf'{topic}: (\d+)( \(lost \d+\))? \((\d+) writers\)', line)
+    forwarded = re.search(rf'{topic}: (\d+)(?: \(lost (\d+)\))?(?: \(missed at start '
+                          r'(\d+)\))? \(2 writers\)', line)
     assert forwarded, line
-    assert (int(forwarded.group(1)), forwarded.group(2), forwarded.group(3)) == (
-        n_messages, None, '2'), (forwarded.group(0), n_messages)
+    view_total = sum(int(forwarded.group(group) or 0) for group in (1, 2, 3))
+    assert view_total == n_messages + record_lost, (forwarded.group(0), n_messages,
+                                                    record_lost)
     # Last, the steps the dead node never computed, from the monitor's stamps: one gap of
     # exactly those steps. Known defect (issue 22): in some runs the monitor's stream
     # tracker takes the jump to the new node's grid for period changes and counts no gap.

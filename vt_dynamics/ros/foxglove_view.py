@@ -196,6 +196,8 @@ class FoxgloveView(InProcessNode):
         lost = sum(entry['lost'] for entry in summary.values())
         parts = [f'{topic}: {entry["forwarded"]}'
                  + (f' (lost {entry["lost"]})' if entry['lost'] else '')
+                 + (f' (missed at start {entry["missed_at_start"]})'
+                    if entry['missed_at_start'] else '')
                  + (f' ({entry["writers"]} writers)' if entry['writers'] > 1 else '')
                  for topic, entry in summary.items() if entry['forwarded'] or entry['lost']]
         return (f'{contract.VIEW_SUMMARY_LOG}{total} messages, lost {lost}: '
