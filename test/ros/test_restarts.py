@@ -19,7 +19,6 @@ import signal
 import time
 
 import numpy as np
-import pytest
 from vt_dynamics import contract
 from vt_dynamics.analysis.measure import latest_status_values
 from vt_dynamics.io.bags import read_raw_topic
@@ -139,16 +138,17 @@ def test_dynamics_node_killed_and_restarted(start_node, ros_probe, tmp_path):
     view_total = sum(int(forwarded.group(group) or 0) for group in (1, 2, 3))
     assert view_total == n_messages + record_lost, (forwarded.group(0), n_messages,
                                                     record_lost)
-    # Last, the steps the dead node never computed, from the monitor's stamps: one gap of
-    # exactly those steps. Known defect (issue 22): in some runs the monitor's stream
-    # tracker takes the jump to the new node's grid for period changes and counts no gap.
+    # Last, the steps the dead node never computed, from the monitor's own stamps: one gap
+    # (onto the new node's grid), whose missing steps with those received fill the grid from
+    # the first step to the last (the monitor may have missed the new node's first batches,
+    # so its hole can be longer than the recorder's).
     counted = {key: axle[key] for key in ('gaps', 'restarts', 'lost_samples')}
     print(f'monitor: {counted}, stream period_changes {stream["period_changes"]}')
-    if counted['gaps'] == '0' and stream['period_changes'] != '0':
-        pytest.xfail(f'monitor counted the restart hole of {missed_steps} steps as '
-                     f'{stream["period_changes"]} period changes, not as a gap')
-    assert counted == {'gaps': '1', 'restarts': '0', 'lost_samples': str(missed_steps)}, (
-        counted, missed_steps)
+    assert (counted['gaps'], counted['restarts'], stream['period_changes']) == ('1', '0', '0')
+    span = int((stamps[-1] - stamps[0]) // PERIOD_NS) + 1
+    assert int(axle[contract.RECEIVED]) + int(counted['lost_samples']) == span, (
+        axle[contract.RECEIVED], counted, span)
+    assert int(counted['lost_samples']) >= missed_steps - 1, (counted, missed_steps)
 
 
 def test_monitor_killed_and_restarted(start_node, ros_probe):

@@ -186,6 +186,9 @@ GAP = 'gap'
 REPEAT = 'repeat'
 BACKWARDS = 'backwards'
 PERIOD_CHANGE = 'period_change'
+#: An off-grid step longer than this many periods is a gap onto a new grid, not a new period
+#: (a producer restarted; no sample rate falls tenfold off its own grid).
+REGRID_GAP_PERIODS = 10
 
 
 @dataclass(frozen=True)
@@ -230,8 +233,11 @@ class StampedStream:
     * k > previous + 1: ``'gap'``, k - previous - 1 samples lost;
     * k = previous: ``'repeat'`` (dropped);
     * k < previous: ``'backwards'`` (dropped);
-    * off the grid by more than ``tolerance`` periods: ``'period_change'``, the grid is
-      re-anchored at this stamp with the new spacing as period.
+    * off the grid by more than ``tolerance`` periods after more than
+      :data:`REGRID_GAP_PERIODS` periods: ``'gap'`` of the whole periods in between, the grid
+      re-anchored at this stamp with the same period (a restarted producer);
+    * off the grid by more than ``tolerance`` periods otherwise: ``'period_change'``, the grid
+      is re-anchored at this stamp with the new spacing as period.
 
     A rate that drops to an integer fraction (e.g. 2 kHz to 1 kHz) stays on the old grid and
     first looks like a gap; when a second consecutive step has the same multiple of the period,
@@ -331,6 +337,15 @@ class StampedStream:
             spacing = stamp - self._last_stamp
             if spacing <= self._tolerance * self._period:
                 return self._drop(position, stamp, spacing)
+            if spacing > REGRID_GAP_PERIODS * self._period:
+                # A long hole onto another grid (a restarted producer anchors a new one):
+                # the same period, the whole periods in the hole missing.
+                missing = int(spacing // self._period) - 1
+                self._reanchor(stamp, self._period)
+                self.lost_samples += missing
+                return StreamEvent(GAP, position, stamp, missing, self._period,
+                                   f'gap: {missing} samples missing before stamp {stamp!r} s '
+                                   '(then a new grid)')
             old = self._period
             self._reanchor(stamp, spacing)
             self.period_changes += 1
