@@ -30,6 +30,8 @@ NODE_STATUS = 'dynamics_node' + contract.NODE_STATUS_SUFFIX
 #: The monitor takes a node down-time of a few seconds as a gap it counts (not a restart).
 MONITOR = {'max_gap_s': 60.0, 'diagnostics_period_s': 0.5, 'stale_timeout_s': 0.5}
 NODE = {'diagnostics_period_s': 0.5}
+#: Batches of a SIGKILLed writer that may reach one reader and not another [messages].
+DEAD_WRITER_TAIL = 5
 
 
 def _source(start_node, length_m, **params):
@@ -122,9 +124,12 @@ def test_dynamics_node_killed_and_restarted(start_node, ros_probe, tmp_path):
     # Exact per message: what it took plus what it missed of each writer before its first
     # sample (it may match the new node's writer later than the recorder did) is what the
     # recorder got.
-    assert int(stream['input_messages']) + int(axle[contract.INPUT_MISSED_AT_START]) \
-        == n_messages + record_lost, (stream['input_messages'],
-                                      axle[contract.INPUT_MISSED_AT_START], n_messages)
+    # Up to the killed writer's last samples: one that reached one reader and was never
+    # resent to the other is missing after the last number that reader saw, which no
+    # sequence number can show (the writer is gone).
+    monitor_total = int(stream['input_messages']) + int(axle[contract.INPUT_MISSED_AT_START])
+    assert abs(monitor_total - (n_messages + record_lost)) <= DEAD_WRITER_TAIL, (
+        stream['input_messages'], axle[contract.INPUT_MISSED_AT_START], n_messages)
     assert axle[contract.INPUT_LOST] == '0' and stream['input_writers'] == '2', stream
     # The second node joined the source's stream late: what it missed is said, not lost.
     assert int(node[contract.INPUT_MISSED_AT_START]) > 0 and node[contract.INPUT_LOST] == '0'
@@ -136,8 +141,8 @@ def test_dynamics_node_killed_and_restarted(start_node, ros_probe, tmp_path):
                           r'(\d+)\))? \(2 writers\)', line)
     assert forwarded, line
     view_total = sum(int(forwarded.group(group) or 0) for group in (1, 2, 3))
-    assert view_total == n_messages + record_lost, (forwarded.group(0), n_messages,
-                                                    record_lost)
+    assert abs(view_total - (n_messages + record_lost)) <= DEAD_WRITER_TAIL, (
+        forwarded.group(0), n_messages, record_lost)
     # Last, the steps the dead node never computed, from the monitor's own stamps: one gap
     # (onto the new node's grid), whose missing steps with those received fill the grid from
     # the first step to the last (the monitor may have missed the new node's first batches,
