@@ -100,7 +100,7 @@ def node_costs(duration_s, domain_id):
     """Run the live node once per law (bench_dynamics_node): {law: figures}."""
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     import bench_dynamics_node
-    from vt_dynamics.testing.node_process import NodeProcess
+    from vt_dynamics.ros.processes import NodeProcess
     figures = {}
     for law in LAWS:
         figures[law] = bench_dynamics_node.run(
