@@ -477,6 +477,9 @@ class DynamicsNode(Node):
 
     # ---- service and parameters ----
     def _on_reset(self, request, response):
+        if not self.built:
+            response.success, response.message = False, 'not configured'
+            return response
         self._flush_accelerations()
         self.engine.reset()
         self._last_step_ns = self._next_publish_ns = None
@@ -615,7 +618,14 @@ class DynamicsNode(Node):
         self.destroy_streams()
         return super().destroy_node()
 
+    @property
+    def built(self):
+        """Tell whether the model and topics exist (always, unless managed and unconfigured)."""
+        return hasattr(self, '_input')
+
     def _publish_diagnostics(self):
+        if not self.built:  # a callback queued before a lifecycle cleanup destroyed its timer
+            return
         array = DiagnosticArray()
         array.header.stamp = self.get_clock().now().to_msg()
         array.status = [self.diagnostic_status(), *self.rates.statuses('vt_dynamics')]

@@ -239,7 +239,14 @@ class ForceMonitor(Node):
             f'{value("spectrum_window_s"):g} s), static wheel load '
             f'{self.params.static_wheel_load_n:.1f} N')
 
+    @property
+    def built(self):
+        """Tell whether the streams and topics exist (always, unless managed and unconfigured)."""
+        return hasattr(self, 'forces')
+
     def _adapt_qos(self):
+        if not self.built:  # a callback queued before a lifecycle cleanup destroyed its timer
+            return
         switched = self.forces.adapt() + (self.track.adapt() if self.track is not None else [])
         switched += self.comfort.adapt() if self.comfort is not None else []
         for topic, old, new in switched:
@@ -377,6 +384,8 @@ class ForceMonitor(Node):
             self._topic_speed_mps = speed
 
     def _drain(self):
+        if not self.built:  # a callback queued before a lifecycle cleanup destroyed its timer
+            return
         received_any = False
         for index, tracker in enumerate(self.trackers):
             chunk = self._pending[index]
@@ -437,6 +446,8 @@ class ForceMonitor(Node):
             self.comfort.publish()
 
     def _publish_diagnostics(self):
+        if not self.built:  # a callback queued before a lifecycle cleanup destroyed its timer
+            return
         self._drain()
         if self.follower is not None:
             self.follower.poll()
