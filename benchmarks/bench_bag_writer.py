@@ -197,7 +197,7 @@ def main():
     with tempfile.TemporaryDirectory(prefix='bench_bag_writer-') as tmp:
         folder = Path(tmp)
         in_bag = make_input(folder, args.length_km, args.speed_kmh)
-        result = run_bag(in_bag, None, VehicleTrackParameters(), batch=True)
+        result = run_bag(in_bag, None, VehicleTrackParameters())
         stamps, forces = result.force_stamps_ns, result.forces_n
         accelerations = result.accelerations_up_mps2
         inputs, steps = result.stamps_ns.size, stamps.size

@@ -81,8 +81,7 @@ def test_dynamics_node_killed_and_restarted(tmp_path):
     # The restarted node synchronises from scratch on the samples after the restart.
     reference_after = reference_run(after)
     monitor_params = {'stale_timeout_s': 0.5, 'diagnostics_period_s': 0.2}
-    with HilRun(monitor=True, monitor_params=monitor_params, diagnostics=True,
-                log_dir=tmp_path) as run:
+    with HilRun(monitor=monitor_params, diagnostics=True, log_dir=tmp_path) as run:
         run.feed(before, pace=1.0)
         n_before = reference_before.count
         run.wait_for_outputs(n_before)

@@ -11,7 +11,7 @@ import os
 import numpy as np
 import pytest
 
-from vt_dynamics.testing.hil import HilRun, ore_profile, reference_run, rss_slope
+from vt_dynamics.testing.hil import HilRun, HilTiming, ore_profile, reference_run, rss_slope
 
 pytestmark = pytest.mark.soak
 
@@ -25,7 +25,7 @@ MAX_GROWTH_BYTES = 4 * 2**20
 def test_soak_real_time_zero_loss_flat_memory(tmp_path):
     profile = ore_profile(duration_s=SOAK_S, seed=9)
     reference = reference_run(profile)
-    with HilRun(monitor=True, log_dir=tmp_path, meter_period_s=5.0) as run:
+    with HilRun(monitor=True, log_dir=tmp_path, timing=HilTiming(meter_period_s=5.0)) as run:
         run.feed(profile, pace=1.0)
         try:
             run.wait_for_outputs(reference.count, timeout_s=60.0)

@@ -16,7 +16,7 @@ import pytest
 from vt_dynamics.cli.main import main
 from vt_dynamics.fleet.cluster import dask_client
 from vt_dynamics.fleet.sweep_grid import run_sweep
-from vt_dynamics.model.frequency import best_primary_damping, sigma_q_sweep
+from vt_dynamics.model.frequency import best_primary_damping, DampingSearch, sigma_q_sweep
 from vt_dynamics.model.parameters import VehicleTrackParameters
 from vt_dynamics.studies.parameter_sweep import Block, SweepSpec
 
@@ -81,7 +81,7 @@ def test_rows_are_the_functions_of_the_study(cluster):
     assert np.array_equal([[row[f'sigma_q_axle_{axle}_n'] for axle in (1, 2, 3, 4)]
                            for row in curve], expected)
     best = best_primary_damping(params, 250.0 / 3.6, 2, 1.0e-6, n_points=POINTS,
-                                tolerance=1e-3)
+                                search=DampingSearch(tolerance=1e-3))
     assert {row['best_primary_damping_ratio_axle_2'] for row in curve} == {
         best.primary_damping_ratio}
     assert {row['sigma_q_axle_2_min_n'] for row in curve} == {best.sigma_n}

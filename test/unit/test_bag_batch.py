@@ -20,7 +20,7 @@ from vt_dynamics.io.bags import write_irregularity
 from vt_dynamics.io.cdr import encode_point_stamped, encode_wrench_stamped_array
 from vt_dynamics.io.cdr import WrenchTemplate
 from vt_dynamics.io.processing import encode_wrench_stamped
-from vt_dynamics.io.processing import write_force_bag
+from vt_dynamics.io.processing import OutputSelection, write_force_bag
 
 FRAMES = ('axle_1', 'a', 'carbody_front_pivot', 'axle_4_long_frame')
 
@@ -168,7 +168,7 @@ def test_force_bag_decodes_with_mcap_ros2(force_bags):
 def test_sqlite3_force_bag_takes_the_per_message_path(force_bags, tmp_path):
     folder, stamps, forces, accelerations = force_bags
     write_force_bag(folder / 'in', tmp_path / 'out', stamps, forces, accelerations,
-                    storage='sqlite3')
+                    outputs=OutputSelection(storage='sqlite3'))
     new = list(iter_raw_messages(tmp_path / 'out'))
     assert new == list(iter_raw_messages(folder / 'new' / 'out'))
     with pytest.raises(BagError, match='exists'):

@@ -152,8 +152,8 @@ def test_comfort_command_prints_the_predicted_table():
     import sys
     from pathlib import Path
 
-    from vt_dynamics.cli.comfort_command import comfort_table
     from vt_dynamics.model.parameters import VehicleTrackParameters
+    from vt_dynamics.studies.predicted_comfort import comfort_table
     completed = subprocess.run(
         [str(Path(sys.executable).parent / 'vt-dynamics'), 'comfort', '--compare-rigid'],
         capture_output=True, text=True, timeout=120)

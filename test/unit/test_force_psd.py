@@ -69,7 +69,8 @@ def test_psd_refuses_bad_arguments(kwargs, match):
 def test_psd_matches_a_welch_psd_of_a_simulated_run(modal):
     """A 72 s run at 250 km/h through the streaming engine, Welch-estimated like the monitor."""
     speed = 250.0 / 3.6
-    chainage, z_up = build_profile('low', BAND_M[0], BAND_M[1], seed=1, spacing_m=0.25,
+    chainage, z_up = build_profile(track='low', wavelength_min_m=BAND_M[0],
+                                   wavelength_max_m=BAND_M[1], seed=1, spacing_m=0.25,
                                    length_m=5000.0)
     stamps = relative_stamps_ns(build_schedule(speed, [], 0.0), chainage) + 10 ** 9
     engine = StreamingEngine(PARAMS, 1000.0)

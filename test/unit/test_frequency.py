@@ -8,11 +8,12 @@ import pytest
 from scipy.integrate import quad
 from vt_dynamics.model.assembly import assemble_decoupled, EXCITATION_MODES
 from vt_dynamics.model.frequency import (_DecoupledSetResponse, best_primary_damping,
-                                         frequency_grid, sigma_q, sigma_q_direct, sigma_q_sweep)
+                                         DampingSearch, frequency_grid, sigma_q, sigma_q_direct,
+                                         sigma_q_sweep)
 from vt_dynamics.model.ore import (ore_band_variance, ore_psd, ore_psd_temporal, track_level,
                                    TRACK_LEVELS)
 from vt_dynamics.model.parameters import VehicleTrackParameters
-from vt_dynamics.studies.paper_study import curve_crossings, PAPER_DAMPING_GRID
+from vt_dynamics.studies.paper_study import CrossingScan, curve_crossings, PAPER_DAMPING_GRID
 
 TABLE_1 = VehicleTrackParameters()
 V250 = 250.0 / 3.6
@@ -137,8 +138,9 @@ def test_bogie_wheelbase_minima_and_crossings():
     # another (paper 0.26); measured 0.338 and 0.230.
     short = TABLE_1.replace(bogie_semi_wheelbase_m=1.15)
     long_ = TABLE_1.replace(bogie_semi_wheelbase_m=1.4)
-    (short_cross,) = curve_crossings(short, TABLE_1, V250, bounds=(0.15, 0.55), n_scan=5)
-    (long_cross,) = curve_crossings(long_, TABLE_1, V250, bounds=(0.15, 0.55), n_scan=5)
+    scan = CrossingScan((0.15, 0.55), 5)
+    (short_cross,) = curve_crossings(short, TABLE_1, V250, scan=scan)
+    (long_cross,) = curve_crossings(long_, TABLE_1, V250, scan=scan)
     assert abs(short_cross - 0.38) < 0.06 and abs(long_cross - 0.26) < 0.06
     below = 0.5 * short_cross
     assert sigma_q(short.with_damping_ratios(primary=below), V250)[3] < sigma_q(
@@ -218,12 +220,13 @@ def test_best_damping_is_a_true_minimum(speed_kmh):
 
 
 def test_best_damping_of_the_worst_axle_and_bad_arguments():
-    worst = best_primary_damping(TABLE_1, V250, axle=None, n_points=1000, tolerance=1e-3)
+    worst = best_primary_damping(TABLE_1, V250, axle=None, n_points=1000,
+                                 search=DampingSearch(tolerance=1e-3))
     assert worst.sigma_n == max(worst.sigma_all_n)
     with pytest.raises(ValueError, match='axle'):
         best_primary_damping(TABLE_1, V250, axle=5)
     with pytest.raises(ValueError, match='bounds'):
-        best_primary_damping(TABLE_1, V250, bounds=(0.3, 0.1))
+        best_primary_damping(TABLE_1, V250, search=DampingSearch(bounds=(0.3, 0.1)))
 
 
 # ---- 5. ORE PSD (36)-(38) ----

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from vt_dynamics.cli.main import main
 from vt_dynamics.engine import DEFAULT_SUBSTEPS
-from vt_dynamics.model.frequency import best_primary_damping, sigma_q
+from vt_dynamics.model.frequency import best_primary_damping, DampingSearch, sigma_q
 from vt_dynamics.model.parameters import VehicleTrackParameters
 
 TABLE_1 = VehicleTrackParameters()
@@ -102,7 +102,7 @@ def test_best_damping_csv_is_the_minimiser(quick_study):
     reference = [r for r in rows if r['figure'] == 'fig2' and float(r['value']) == 250.0]
     assert len(reference) == 1 and reference[0]['axle'] == '4'
     found = best_primary_damping(TABLE_1, 250.0 / 3.6, 4, n_points=QUICK_POINTS,
-                                 tolerance=1e-3)
+                                 search=DampingSearch(tolerance=1e-3))
     assert float(reference[0]['best_primary_damping_ratio']) == pytest.approx(
         found.primary_damping_ratio, abs=1e-9)
     assert float(reference[0]['sigma_min_n']) == pytest.approx(found.sigma_n, rel=1e-12)

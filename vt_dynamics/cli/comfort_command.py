@@ -6,15 +6,13 @@ the rear pivot (rigid modes and the bending modes), from the same ORE integral a
 the RMS, the Wb-weighted RMS a_wz (EN 12299 / ISO 8041 weighting), the Sperling index Wz and
 their comfort scales, for the flexible carbody and, with ``--compare-rigid``, for the same
 carbody made rigid (bending stiffness x 1e4: the first bending mode moves from 8 Hz to
-800 Hz), so the effect of the flexible carbody is measured, not assumed.
+800 Hz), so the effect of the flexible carbody is measured, not assumed. Parsing and printing
+only: the table is :func:`vt_dynamics.studies.predicted_comfort.comfort_table`.
 """
 
 import math
 
 from vt_dynamics.cli.main import CliError
-
-#: Factor on the bending stiffness that makes the carbody rigid in the comfort band.
-RIGID_STIFFNESS_FACTOR = 1e4
 
 
 def register(subparsers):
@@ -31,25 +29,10 @@ def register(subparsers):
     parser.set_defaults(func=run_comfort)
 
 
-def comfort_table(params, speed_mps, track):
-    """Return rows (point, rms, a_wz, Wz, comfort) [m/s^2] of the predicted accelerations."""
-    from vt_dynamics.analysis.comfort import (sperling_comfort, sperling_index_from_psd,
-                                              weighted_rms_from_psd)
-    from vt_dynamics.model.carbody_response import (carbody_acceleration_rms, CARBODY_POINTS,
-                                                    predicted_acceleration_spectrum)
-    frequency_hz, psd = predicted_acceleration_spectrum(params, speed_mps, track)
-    rms = carbody_acceleration_rms(params, speed_mps, track)
-    weighted = weighted_rms_from_psd(frequency_hz, psd)
-    rows = []
-    for index, point in enumerate(CARBODY_POINTS):
-        wz = float(sperling_index_from_psd(frequency_hz, psd[:, index]))
-        rows.append((point, float(rms[index]), float(weighted[index]), wz, sperling_comfort(wz)))
-    return rows
-
-
 def run_comfort(args):
     """Print the table; returns the exit code."""
     from vt_dynamics.model.parameters import VehicleTrackParameters
+    from vt_dynamics.studies.predicted_comfort import comfort_table, rigid_carbody
     if not (math.isfinite(args.speed_kmh) and args.speed_kmh > 0.0):
         raise CliError(f'--speed-kmh {args.speed_kmh!r} must be a positive speed [km/h]')
     params = (VehicleTrackParameters.from_yaml(args.params) if args.params
@@ -57,8 +40,7 @@ def run_comfort(args):
     speed_mps = args.speed_kmh / 3.6
     cases = [('flexible', params)]
     if args.compare_rigid:
-        cases.append(('rigid', params.replace(carbody_bending_stiffness_nm2=(
-            params.carbody_bending_stiffness_nm2 * RIGID_STIFFNESS_FACTOR))))
+        cases.append(('rigid', rigid_carbody(params)))
     print(f'carbody vertical acceleration at {args.speed_kmh:g} km/h, ORE {args.track} '
           '(3-100 m), predicted:')
     print(f'{"carbody":9} {"point":12} {"rms [m/s^2]":>12} {"a_wz Wb [m/s^2]":>16} '

@@ -6,7 +6,8 @@ The many-bag form of ``process`` (the single-bag form ``process IN_BAG OUT_BAG``
 writes it; none with ``--summary-only``) and its rows in the table (Parquet or CSV, default
 ``DIR/summary.parquet``). The bags run on a ``dask.distributed`` local cluster of worker
 processes, or on an existing cluster (``--scheduler``), or here one by one (``--workers 0``):
-the same per-bag function every time (:func:`vt_dynamics.fleet.batch.process_one`).
+the same per-bag function every time (:func:`vt_dynamics.fleet.batch.process_one`). Parsing,
+checks and printing only: the run is :func:`vt_dynamics.fleet.many_bags.run_fleet`.
 """
 
 import sys
@@ -109,10 +110,9 @@ def run_many(args, params, limits):
     """Run the many-bag form; returns 0 if every bag is done, 1 if any failed."""
     from pathlib import Path
 
-    from vt_dynamics.fleet.batch import make_tasks, run_tasks
-    from vt_dynamics.fleet.cluster import dask_client, FleetError
-    from vt_dynamics.fleet.inputs import expand_inputs
-    from vt_dynamics.fleet.tables import default_table_path, parquet_available, write_table
+    from vt_dynamics.fleet.cluster import FleetError
+    from vt_dynamics.fleet.many_bags import FleetJob, run_fleet
+    from vt_dynamics.fleet.tables import default_table_path, parquet_available
     if args.csv:
         raise CliError('--csv is for the single-bag form; the many-bag form writes --table')
     workers = 0 if args.serial else args.workers
@@ -127,25 +127,13 @@ def run_many(args, params, limits):
     if str(table).endswith('.parquet') and not parquet_available():
         raise CliError(f'--table {table}: Parquet needs pyarrow: pip install '
                        "'vt_dynamics[parquet]' (or give a .csv table)")
-    bags = expand_inputs(args.inputs, exclude=[out_dir])
-    tasks = make_tasks(bags, out_dir, _settings(args, params, limits))
-    out_dir.mkdir(parents=True, exist_ok=True)
-    if workers == 0:
-        print(f'{len(tasks)} bag(s), serial in this process', file=sys.stderr)
-        run = run_tasks(tasks, None, redo=args.overwrite, on_done=FleetProgress(tasks))
-    else:
-        try:
-            with dask_client(args.scheduler, workers) as client:
-                count = len(client.scheduler_info().get('workers', {}))
-                where = args.scheduler or 'a local cluster'
-                print(f'{len(tasks)} bag(s) on {where} of {count} Dask worker(s)',
-                      file=sys.stderr)
-                run = run_tasks(tasks, client, redo=args.overwrite,
-                                on_done=FleetProgress(tasks))
-        except FleetError as exc:
-            raise CliError(str(exc)) from None
+    job = FleetJob(tuple(args.inputs), out_dir, table, _settings(args, params, limits),
+                   args.scheduler, workers, redo=args.overwrite)
+    try:
+        tasks, run = run_fleet(job, progress=FleetProgress)
+    except FleetError as exc:
+        raise CliError(str(exc)) from None
     rows = run.rows()
-    write_table(rows, table)
     kilometres = sum(row['scope'] == 'km' for row in rows)
     failed = run.failed
     print(f'{len(tasks)} bag(s): {len(tasks) - len(failed)} ok ({run.skipped} already done), '

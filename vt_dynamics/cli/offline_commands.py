@@ -16,7 +16,7 @@ from vt_dynamics.cli.main import CliError
 from vt_dynamics.contract import NANOSECONDS_PER_SECOND
 from vt_dynamics.engine import check_substeps, DEFAULT_SUBSTEPS, InputLimits, rate_to_period_ns
 from vt_dynamics.io.bags import BagWriter, IRREGULARITY_TOPIC, STORAGES, write_irregularity
-from vt_dynamics.io.processing import process_bag
+from vt_dynamics.io.processing import EngineSettings, OutputSelection, process_bag
 from vt_dynamics.model.irregularity import write_profile_csv
 from vt_dynamics.model.parameters import VehicleTrackParameters
 from vt_dynamics.model.profile_source import build_profile, build_schedule, relative_stamps_ns
@@ -72,10 +72,10 @@ def _run_process(args):
     if args.out_dir is not None:
         return fleet_process.run_many(args, params, limits)
     started = time.perf_counter()
-    report = process_bag(args.in_bag, args.out_bag, params, rate_hz=args.rate_hz,
-                         topic=args.topic, storage=args.storage, overwrite=args.overwrite,
-                         csv_path=args.csv, limits=limits, progress=Progress('process'),
-                         substeps=args.substeps)
+    report = process_bag(args.in_bag, args.out_bag, params,
+                         EngineSettings(args.rate_hz, limits, args.substeps),
+                         OutputSelection(args.csv, args.storage, args.overwrite),
+                         args.topic, Progress('process'))
     elapsed = time.perf_counter() - started
     rejected = ', '.join(f'{kind} {count}' for kind, count in report.rejected.items()) or 'none'
     print(f'processed {report.samples} samples ({report.accepted} accepted; rejected/events: '

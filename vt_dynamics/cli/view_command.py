@@ -1,14 +1,14 @@
 """
 The ``view`` subcommand: the vehicle's topics live in the Foxglove app, without a ROS install.
 
-Runs :class:`vt_dynamics.ros.foxglove_view.FoxgloveView` (the ``[viewer]`` extra) on
-``$ROS_DOMAIN_ID`` until Ctrl-C or SIGTERM, then prints how many messages it forwarded and
-lost per topic. Open ``ws://localhost:8765`` in the Foxglove app and import
+Parsing and printing only: runs :class:`vt_dynamics.ros.foxglove_view.FoxgloveView` (the
+``[viewer]`` extra) on ``$ROS_DOMAIN_ID`` until Ctrl-C or SIGTERM
+(:func:`vt_dynamics.ros.foxglove_view.view_until_stopped`), then prints how many messages it
+forwarded and lost per topic. Open ``ws://localhost:8765`` in the Foxglove app and import
 ``config/foxglove_layout.json``.
 """
 
 from vt_dynamics import contract
-from vt_dynamics.cli.main import CliError
 
 DEFAULT_HOST = '127.0.0.1'
 DEFAULT_PORT = 8765
@@ -38,40 +38,23 @@ def add_view_arguments(parser):
 
 
 def start_view(host, port, namespace='/', domain_id=None):
-    """
-    Start a :class:`FoxgloveView`; returns it.
-
-    Raises
-    ------
-    ModuleNotFoundError
-        rclpy or foxglove missing (main turns it into one line naming the extra).
-    CliError
-        Bad port, or the server cannot listen there.
-
-    """
+    """Start a Foxglove view (:func:`vt_dynamics.ros.foxglove_view.start_view`); returns it."""
     import rclpy  # noqa: F401 - first: a missing ROS is named before a missing foxglove
-    import foxglove  # noqa: F401
-    if not 0 <= port <= 65535:
-        raise CliError(f'--port = {port} must be in 0..65535')
-    from vt_dynamics.ros.foxglove_view import FoxgloveView
-    try:
-        return FoxgloveView(domain_id, namespace, host, port)
-    except RuntimeError as exc:  # the server could not bind (port in use, bad address)
-        raise CliError(f'cannot start the Foxglove server on {host}:{port}: {exc}') from None
+    from vt_dynamics.ros.foxglove_view import start_view as start
+    return start(host, port, namespace, domain_id)
 
 
 def run_view(args):
     """Forward until Ctrl-C / SIGTERM; returns 0."""
-    from vt_dynamics.cli.bag_commands import _StopFlag
+    from vt_dynamics.ros.foxglove_view import view_until_stopped
     view = start_view(args.host, args.port, args.namespace)
     try:
         print(f'{contract.READY_LOG}Foxglove WebSocket server at {view.url}: open it in the '
               f'Foxglove app ({len(view.topics)} channels, namespace {args.namespace})',
               flush=True)
-        with _StopFlag() as stop:
-            while not stop.event.is_set():
-                view.pump(PUMP_PERIOD_S)
-    finally:
+    except BaseException:
         view.close()
+        raise
+    view_until_stopped(view, PUMP_PERIOD_S)
     print(view.summary_line(), flush=True)
     return 0

@@ -19,16 +19,16 @@ again on the next run.
 from dataclasses import asdict, dataclass
 import hashlib
 import json
-import os
 from pathlib import Path
 import time
 
 from vt_dynamics import __version__
 from vt_dynamics.engine import DEFAULT_SUBSTEPS, InputLimits
 from vt_dynamics.files import atomic_write
+from vt_dynamics.fleet.cluster import run_each
 from vt_dynamics.fleet.summary import default_limits, NUMBER_COLUMNS, summarise
-from vt_dynamics.io.bags import IRREGULARITY_TOPIC
-from vt_dynamics.io.processing import run_bag
+from vt_dynamics.io.bags import IRREGULARITY_TOPIC, one_line
+from vt_dynamics.io.processing import EngineSettings, OutputSelection, run_bag
 
 #: Version of the record layout; a record of another layout is not trusted.
 RECORD_SCHEMA = 1
@@ -139,11 +139,6 @@ def make_tasks(bags, out_dir, settings):
     return tasks
 
 
-def _one_line(exc):
-    text = ' '.join(str(exc).split())
-    return text if text else type(exc).__name__
-
-
 def failed_record(task, error):
     """Return the record of a bag that could not be done."""
     return {'schema': RECORD_SCHEMA, 'bag': task.name, 'input': task.input, 'status': 'failed',
@@ -165,9 +160,10 @@ def process_one(task):
     try:
         identity = bag_identity(task.input)
         out_bag = None if settings.summary_only else task.force_bag
-        result = run_bag(task.input, out_bag, settings.params, settings.rate_hz, settings.topic,
-                         settings.storage, overwrite=True, limits=settings.limits,
-                         substeps=settings.substeps)
+        result = run_bag(task.input, out_bag, settings.params,
+                         EngineSettings(settings.rate_hz, settings.limits, settings.substeps),
+                         OutputSelection(storage=settings.storage, overwrite=True),
+                         settings.topic)
         limits = default_limits(settings.total_force_limit_n, settings.dynamic_force_limit_n)
         bag_row, km_rows = summarise(result, settings.params, limits)
         record = {'schema': RECORD_SCHEMA, 'bag': task.name, 'input': task.input,
@@ -182,7 +178,7 @@ def process_one(task):
         # Last, and atomically: the record is what marks the bag done.
         atomic_write(task.record_path, json.dumps(record, indent=1) + '\n')
     except Exception as exc:  # noqa: B902 - any failure of one bag must not stop the others
-        record = failed_record(task, _one_line(exc))
+        record = failed_record(task, one_line(exc))
         record['processing_s'] = time.perf_counter() - started
     return record
 
@@ -269,31 +265,13 @@ def run_tasks(tasks, client=None, redo=False, on_done=None):
         records[task.name] = done
         if on_done is not None:
             on_done(task, done, True)
-    if client is None:
-        for task in todo:
-            records[task.name] = process_one(task)
-            if on_done is not None:
-                on_done(task, records[task.name], False)
-    else:
-        for task, record in _run_on_dask(client, todo):
-            records[task.name] = record
-            if on_done is not None:
-                on_done(task, record, False)
+    for index, record in run_each(process_one, todo, client, 'vt-process', _worker_failed):
+        records[todo[index].name] = record
+        if on_done is not None:
+            on_done(todo[index], record, False)
     return FleetRun([records[task.name] for task in tasks], len(tasks) - len(todo))
 
 
-def _run_on_dask(client, tasks):
-    """Yield (task, record) as the cluster finishes them, in completion order."""
-    from dask.distributed import as_completed  # the optional [fleet] extra
-    stamp = f'{os.getpid()}-{time.time_ns()}'
-    futures = {client.submit(process_one, task, key=f'vt-process-{task.name}-{stamp}',
-                             pure=False): task for task in tasks}
-    for future in as_completed(futures):
-        task = futures[future]
-        try:
-            record = future.result()
-        except Exception as exc:  # noqa: B902 - a worker lost (KilledWorker) fails its bag
-            record = failed_record(task, f'worker failed: {type(exc).__name__}: '
-                                         f'{_one_line(exc)}')
-        future.release()
-        yield task, record
+def _worker_failed(task, exc):
+    """Return the record of a bag whose worker failed (a worker lost: KilledWorker)."""
+    return failed_record(task, f'worker failed: {type(exc).__name__}: {one_line(exc)}')

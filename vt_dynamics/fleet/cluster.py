@@ -10,6 +10,7 @@ workers use N cores rather than fighting over them.
 from contextlib import contextmanager
 import logging
 import os
+import time
 
 
 class FleetError(RuntimeError):
@@ -82,3 +83,51 @@ def dask_client(scheduler=None, workers=None, timeout_s=30.0):
             client.close()
     finally:
         cluster.close()
+
+
+def run_each(function, items, client=None, name='vt-task', on_error=None):
+    """
+    Yield ``(index, function(items[index]))`` for every item: here in order, or on Dask.
+
+    The one serial-or-Dask loop of the package (the many-bag run and the parameter sweep):
+    without a client the items run one after the other in this process, in order (the
+    reference path); with one, each is a task of the cluster and the results come in
+    completion order. Unfinished tasks are cancelled when the caller stops early.
+
+    Parameters
+    ----------
+    function : callable
+        Called with one item; picklable for Dask.
+    items : sequence
+        The inputs.
+    client : dask.distributed.Client, optional
+        Where to run; None runs here.
+    name : str
+        Prefix of the Dask task keys (unique per call).
+    on_error : callable, optional
+        ``on_error(item, exc)`` returns the result of an item whose task failed on the
+        cluster (e.g. a worker lost); None re-raises.
+
+    """
+    if client is None:
+        for index, item in enumerate(items):
+            yield index, function(item)
+        return
+    distributed = _dask_distributed()
+    stamp = f'{os.getpid()}-{time.time_ns()}'
+    futures = [client.submit(function, item, key=f'{name}-{index}-{stamp}', pure=False)
+               for index, item in enumerate(items)]
+    numbers = {future.key: index for index, future in enumerate(futures)}
+    try:
+        for future in distributed.as_completed(futures):
+            index = numbers[future.key]
+            try:
+                result = future.result()
+            except Exception as exc:  # noqa: B902 - the caller decides what a failure gives
+                if on_error is None:
+                    raise
+                result = on_error(items[index], exc)
+            future.release()
+            yield index, result
+    finally:
+        client.cancel([future for future in futures if not future.done()])

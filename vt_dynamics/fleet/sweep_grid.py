@@ -18,6 +18,7 @@ cluster.
 import math
 import time
 
+from vt_dynamics.fleet.cluster import run_each
 from vt_dynamics.studies.parameter_sweep import curve_rows, evaluate_curves
 
 #: Target work of one task in sigma_Q evaluations at 3000 points (scaled by n_points).
@@ -84,25 +85,11 @@ def run_sweep(spec, client=None, progress=None):
     done = 0
     report(done, total)
     results = [None] * len(tasks)
-    if client is None:
-        for number, indices in enumerate(tasks):
-            results[number] = evaluate_curves([curves[i] for i in indices])
-            done += sum(len(curves[i].damping_ratios) for i in indices)
-            report(done, total)
-    else:
-        from dask import distributed  # the [fleet] extra, needed only here
-        futures = client.map(evaluate_curves, [[curves[i] for i in indices] for indices in tasks],
-                             key=[f'vt-sweep-{time.time_ns()}-{number}'
-                                  for number in range(len(tasks))])
-        numbers = {future.key: number for number, future in enumerate(futures)}
-        try:
-            for future in distributed.as_completed(futures):
-                number = numbers[future.key]
-                results[number] = future.result()
-                done += sum(len(curves[i].damping_ratios) for i in tasks[number])
-                report(done, total)
-        finally:
-            client.cancel([future for future in futures if not future.done()])
+    groups = [[curves[i] for i in indices] for indices in tasks]
+    for number, outcome in run_each(evaluate_curves, groups, client, 'vt-sweep'):
+        results[number] = outcome
+        done += sum(len(curve.damping_ratios) for curve in groups[number])
+        report(done, total)
     rows = []
     for indices, outcome in zip(tasks, results):
         for index, result in zip(indices, outcome):

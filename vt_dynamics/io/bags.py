@@ -286,7 +286,7 @@ class _Reading:
         except BagError:
             raise
         except Exception as exc:
-            raise BagError(f'cannot read bag {str(self.path)!r}: {_one_line(exc)}') from None
+            raise BagError(f'cannot read bag {str(self.path)!r}: {one_line(exc)}') from None
         return self
 
     def __exit__(self, exc_type, exc, traceback):
@@ -298,7 +298,7 @@ class _Reading:
                 pass
         if exc_type is not None and not issubclass(exc_type, BagError) \
                 and issubclass(exc_type, Exception):
-            raise BagError(f'cannot read bag {str(self.path)!r}: {_one_line(exc)}') from None
+            raise BagError(f'cannot read bag {str(self.path)!r}: {one_line(exc)}') from None
         return False
 
     def topics(self):
@@ -322,9 +322,9 @@ class _Reading:
             yield connection, stamp_ns, self.reader.deserialize(data, connection.msgtype)
 
 
-def _one_line(exc):
-    text = ' '.join(str(exc).split()) or type(exc).__name__
-    return text
+def one_line(exc):
+    """Return an exception's message on one line (its type name when it has none)."""
+    return ' '.join(str(exc).split()) or type(exc).__name__
 
 
 def _check_increasing(name, stamps_ns):

@@ -66,6 +66,48 @@ def encode_accel_stamped(stamps_ns, linear_z_mps2, frame_id):
     return encode_wrench_stamped(stamps_ns, linear_z_mps2, frame_id)
 
 
+@dataclass(frozen=True)
+class EngineSettings:
+    """
+    How the streaming engine steps a recorded profile (the node's options of the same names).
+
+    Attributes
+    ----------
+    rate_hz : float
+        Output (sample) rate [Hz].
+    limits : InputLimits or None
+        Plausibility limits (None: the node's defaults).
+    substeps : int
+        Model steps per output step.
+
+    """
+
+    rate_hz: float = 1000.0
+    limits: InputLimits = None
+    substeps: int = DEFAULT_SUBSTEPS
+
+
+@dataclass(frozen=True)
+class OutputSelection:
+    """
+    Where the offline outputs go besides the force bag.
+
+    Attributes
+    ----------
+    csv_path : str or Path or None
+        Also write the forces as CSV here.
+    storage : str
+        Storage plugin of the force bag (``mcap`` or ``sqlite3``).
+    overwrite : bool
+        Replace existing outputs.
+
+    """
+
+    csv_path: str = None
+    storage: str = 'mcap'
+    overwrite: bool = False
+
+
 @dataclass
 class ProcessReport:
     """What :func:`process_bag` did: counts of samples, outputs and rejections by kind."""
@@ -79,8 +121,8 @@ class ProcessReport:
     stepping_s: float = 0.0
 
 
-def compute_outputs(stamps_ns, chainage_m, z_up_m, params, rate_hz=1000.0, limits=None,
-                    progress=None, events=None, substeps=DEFAULT_SUBSTEPS):
+def compute_outputs(stamps_ns, chainage_m, z_up_m, params, settings=None, progress=None,
+                    events=None):
     """
     Run the streaming engine over a whole recorded profile: forces and carbody accelerations.
 
@@ -93,17 +135,13 @@ def compute_outputs(stamps_ns, chainage_m, z_up_m, params, rate_hz=1000.0, limit
         The samples as the node receives them, shape (n,) each.
     params : VehicleTrackParameters
         The vehicle-track parameters.
-    rate_hz : float
-        Output step rate [Hz].
-    limits : InputLimits, optional
-        Plausibility limits (default: the node's defaults).
+    settings : EngineSettings, optional
+        Output rate, plausibility limits and substeps (default: the node's defaults).
     progress : callable, optional
         Called with (samples done, samples total).
     events : list, optional
         If given, ``(sample index, kind)`` of every rejected sample and re-synchronisation is
         appended to it, in order (the summary tables place them by chainage).
-    substeps : int
-        Model steps per output step (the node's ``substeps``).
 
     Returns
     -------
@@ -118,9 +156,10 @@ def compute_outputs(stamps_ns, chainage_m, z_up_m, params, rate_hz=1000.0, limit
         The engine, for its counters.
 
     """
-    engine = StreamingEngine(params, rate_hz=rate_hz,
-                             limits=limits if limits is not None else InputLimits(),
-                             substeps=substeps)
+    settings = settings if settings is not None else EngineSettings()
+    engine = StreamingEngine(params, rate_hz=settings.rate_hz,
+                             limits=settings.limits if settings.limits is not None
+                             else InputLimits(), substeps=settings.substeps)
     out_stamps, out_forces, out_accelerations = [], [], []
     total = len(stamps_ns)
     started = time.perf_counter()
@@ -140,8 +179,8 @@ def compute_outputs(stamps_ns, chainage_m, z_up_m, params, rate_hz=1000.0, limit
         np.empty(0, dtype=np.int64), np.empty((0, 4)), np.empty((0, 3)), engine)
 
 
-def compute_forces(stamps_ns, chainage_m, z_up_m, params, rate_hz=1000.0, limits=None,
-                   progress=None, events=None, substeps=DEFAULT_SUBSTEPS):
+def compute_forces(stamps_ns, chainage_m, z_up_m, params, settings=None, progress=None,
+                   events=None):
     """
     Run the streaming engine over a whole recorded profile: :func:`compute_outputs`, forces only.
 
@@ -150,8 +189,8 @@ def compute_forces(stamps_ns, chainage_m, z_up_m, params, rate_hz=1000.0, limits
     (stamps_out_ns, forces_n, engine), as :func:`compute_outputs` without the accelerations.
 
     """
-    stamps, forces, _, engine = compute_outputs(stamps_ns, chainage_m, z_up_m, params, rate_hz,
-                                                limits, progress, events, substeps)
+    stamps, forces, _, engine = compute_outputs(stamps_ns, chainage_m, z_up_m, params, settings,
+                                                progress, events)
     return stamps, forces, engine
 
 
@@ -171,9 +210,8 @@ class BagResult:
     events: list
 
 
-def run_bag(in_bag, out_bag, params, rate_hz=1000.0, topic=IRREGULARITY_TOPIC,
-            storage='mcap', overwrite=False, csv_path=None, limits=None, progress=None,
-            substeps=DEFAULT_SUBSTEPS):
+def run_bag(in_bag, out_bag, params, settings=None, outputs=None, topic=IRREGULARITY_TOPIC,
+            progress=None):
     """
     Do what :func:`process_bag` does and return the arrays too; ``out_bag=None`` writes no bag.
 
@@ -185,20 +223,20 @@ def run_bag(in_bag, out_bag, params, rate_hz=1000.0, topic=IRREGULARITY_TOPIC,
     BagResult
 
     """
-    for output in (out_bag, csv_path):
-        if output is not None and Path(output).exists() and not overwrite:
+    outputs = outputs if outputs is not None else OutputSelection()
+    for output in (out_bag, outputs.csv_path):
+        if output is not None and Path(output).exists() and not outputs.overwrite:
             raise BagError(f'output {str(output)!r} exists (use --overwrite)')
     # Read once: the samples for the engine and the raw messages for the output's copy.
     raw_input = read_raw_topic(in_bag, topic, IRREGULARITY_TYPE)
     stamps, chainage, z_up = decode_irregularity(in_bag, topic, raw_input[1])
     events = []
     forces_stamps, forces, accelerations, engine = compute_outputs(
-        stamps, chainage, z_up, params, rate_hz, limits, progress, events, substeps)
+        stamps, chainage, z_up, params, settings, progress, events)
     if out_bag is not None:
-        write_force_bag(raw_input, out_bag, forces_stamps, forces, accelerations, topic, storage,
-                        overwrite)
-    if csv_path is not None:
-        write_forces_csv(csv_path, forces_stamps, forces)
+        write_force_bag(raw_input, out_bag, forces_stamps, forces, accelerations, topic, outputs)
+    if outputs.csv_path is not None:
+        write_forces_csv(outputs.csv_path, forces_stamps, forces)
     report = ProcessReport(samples=len(stamps), accepted=engine.accepted_count,
                            outputs=len(forces_stamps),
                            rejected={kind: count for kind, count in engine.counts.items()
@@ -210,11 +248,25 @@ def run_bag(in_bag, out_bag, params, rate_hz=1000.0, topic=IRREGULARITY_TOPIC,
                      events)
 
 
-def process_bag(in_bag, out_bag, params, rate_hz=1000.0, topic=IRREGULARITY_TOPIC,
-                storage='mcap', overwrite=False, csv_path=None, limits=None, progress=None,
-                substeps=DEFAULT_SUBSTEPS):
+def process_bag(in_bag, out_bag, params, settings=None, outputs=None, topic=IRREGULARITY_TOPIC,
+                progress=None):
     """
     Read irregularity samples from ``in_bag``, compute forces, write ``out_bag`` (and a CSV).
+
+    Parameters
+    ----------
+    in_bag, out_bag : str or pathlib.Path
+        Input bag (``topic`` of irregularity samples) and output force bag folder.
+    params : VehicleTrackParameters
+        The vehicle-track parameters.
+    settings : EngineSettings, optional
+        How the engine steps (default: the node's defaults).
+    outputs : OutputSelection, optional
+        CSV, storage plugin and overwrite (default: no CSV, mcap, no overwrite).
+    topic : str
+        Input topic.
+    progress : callable, optional
+        Called with (samples done, samples total).
 
     Raises
     ------
@@ -226,12 +278,11 @@ def process_bag(in_bag, out_bag, params, rate_hz=1000.0, topic=IRREGULARITY_TOPI
     ProcessReport
 
     """
-    return run_bag(in_bag, Path(out_bag), params, rate_hz, topic, storage, overwrite, csv_path,
-                   limits, progress, substeps).report
+    return run_bag(in_bag, Path(out_bag), params, settings, outputs, topic, progress).report
 
 
 def write_force_bag(in_bag, out_bag, forces_stamps, forces, accelerations,
-                    topic=IRREGULARITY_TOPIC, storage='mcap', overwrite=False):
+                    topic=IRREGULARITY_TOPIC, outputs=None):
     """
     Write the input's ``topic`` messages, the force and the acceleration topics.
 
@@ -253,13 +304,13 @@ def write_force_bag(in_bag, out_bag, forces_stamps, forces, accelerations,
         Delta Q_1..4 [N], shape (m, 4); carbody accelerations [m/s^2, up], shape (m, 3).
     topic : str
         Input topic copied.
-    storage : str
-        ``'mcap'`` or ``'sqlite3'`` (per-message path).
-    overwrite : bool
-        Replace an existing ``out_bag``.
+    outputs : OutputSelection, optional
+        Its ``storage`` (``'mcap'``, or ``'sqlite3'``: the per-message path) and ``overwrite``
+        (replace an existing ``out_bag``); its ``csv_path`` is not used here.
 
     """
-    with BagWriter(out_bag, storage=storage, overwrite=overwrite) as bag:
+    outputs = outputs if outputs is not None else OutputSelection()
+    with BagWriter(out_bag, storage=outputs.storage, overwrite=outputs.overwrite) as bag:
         bag.add_topic(topic, IRREGULARITY_TYPE)
         _copy_messages(bag, in_bag, topic)
         topics = FORCE_TOPICS + ACCELERATION_TOPICS

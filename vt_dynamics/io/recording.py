@@ -17,7 +17,7 @@ from ruamel.yaml import YAML
 from vt_dynamics import contract
 from vt_dynamics.files import atomic_write
 from vt_dynamics.io.bags import _check_output_path, _storage_plugin, BAG_VERSION, BagError
-from vt_dynamics.io.bags import _one_line, declare_ros_distro, typestore
+from vt_dynamics.io.bags import declare_ros_distro, one_line, typestore
 
 #: rosbags' mcap writer closes a chunk by itself above 1 MiB; the recording writer closes it
 #: (and writes a footer) a little before, so that the file never lacks a footer between flushes.
@@ -53,7 +53,7 @@ class RecordingWriter:
             self._writer = Writer(self.path, version=BAG_VERSION, storage_plugin=plugin)
             self._writer.open()
         except Exception as exc:
-            raise BagError(f'cannot create bag {str(self.path)!r}: {_one_line(exc)}') from None
+            raise BagError(f'cannot create bag {str(self.path)!r}: {one_line(exc)}') from None
         self._connections = {}
         self._last_stamp_ns = 0
         storage_writer = self._writer.storage

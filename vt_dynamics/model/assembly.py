@@ -167,6 +167,75 @@ _AXLE_FROM_MODES = np.array([[1.0, 1.0, 1.0, 1.0],
                              [1.0, 1.0, -1.0, -1.0]])
 
 
+@dataclass(frozen=True)
+class _DecoupledSet:
+    """One of the two decoupled sets of :func:`assemble_decoupled`: symmetric or anti."""
+
+    carbody_inertia: float   # carbody mass [kg] or pitch inertia [kg m^2]
+    lever: float             # 1 for bounce (q1 = z_c), a_c for pitch (q1 = theta_c)
+    eps: float               # the bending mode's shape at the front pivot
+    lam: float               # its slope there [1/m]
+    mode: object             # the bending mode (modal mass, stiffness, damping)
+    # The rotational secondary element sees the rigid carbody pitch only in the anti-set.
+    pitch_coupled: bool
+    excitation_rows: list
+    output_columns: list
+
+
+def _set_matrix(one, a_b, elements):
+    """Return the 8x8 stiffness (or damping) matrix of one set from its element values."""
+    k_zc, k_thc, k_zb, k_zr, k_h, k_m = elements
+    lever, eps, lam = one.lever, one.eps, one.lam
+    rot = 1.0 if one.pitch_coupled else 0.0
+    k = np.zeros((8, 8))
+    # (14)/(22): carbody rigid coordinate.
+    k[0, [0, 1, 2]] += 4.0 * k_zc * lever * np.array([lever, eps, -1.0])
+    k[0, [0, 1, 3]] += 4.0 * k_thc * rot * np.array([rot, lam, -1.0])
+    # (15)/(23): bending coordinate.
+    k[1, 1] += k_m
+    k[1, [0, 1, 2]] += 4.0 * k_zc * eps * np.array([lever, eps, -1.0])
+    k[1, [0, 1, 3]] += 4.0 * k_thc * lam * np.array([rot, lam, -1.0])
+    # (16)/(24): bogie bounce.
+    k[2, [2, 4]] += 4.0 * k_zb * np.array([1.0, -1.0])
+    k[2, [2, 0, 1]] += 2.0 * k_zc * np.array([1.0, -lever, -eps])
+    # (17)/(25): bogie pitch.
+    k[3, [3, 5]] += 4.0 * k_zb * a_b * np.array([a_b, -1.0])
+    k[3, [3, 0, 1]] += 2.0 * k_thc * np.array([1.0, -rot, -lam])
+    # (18)-(19)/(26)-(27): wheelsets.
+    k[4, [4, 2]] += 2.0 * k_zb * np.array([1.0, -1.0])
+    k[5, [5, 3]] += 2.0 * k_zb * np.array([1.0, -a_b])
+    k[4, [4, 6]] += 2.0 * k_h * np.array([1.0, -1.0])
+    k[5, [5, 7]] += 2.0 * k_h * np.array([1.0, -1.0])
+    # (20)-(21)/(28)-(29): track.
+    k[6, 6] += 2.0 * k_zr
+    k[7, 7] += 2.0 * k_zr
+    k[6, [6, 4]] += 2.0 * k_h * np.array([1.0, -1.0])
+    k[7, [7, 5]] += 2.0 * k_h * np.array([1.0, -1.0])
+    return k
+
+
+def _decoupled_set(params, one):
+    """Return the :class:`MechanicalSystem` of one decoupled set."""
+    mode, a_b = one.mode, params.bogie_semi_wheelbase_m
+    mass = np.diag([one.carbody_inertia, mode.modal_mass_kg, params.bogie_mass_kg,
+                    params.bogie_pitch_inertia_kgm2, params.wheelset_mass_kg,
+                    params.wheelset_mass_kg, params.track_mass_kg, params.track_mass_kg])
+    stiffness = _set_matrix(one, a_b, (params.k_zc, params.k_thc, params.k_zb, params.k_zr,
+                                       params.k_h, mode.modal_stiffness_n_per_m))
+    damping = _set_matrix(one, a_b, (params.c_zc, params.c_thc, params.c_zb, params.c_zr, 0.0,
+                                     mode.modal_damping_ns_per_m))
+    modal_input = np.zeros((8, 2))
+    modal_input[4, 0] = modal_input[5, 1] = 2.0 * params.k_h
+    modal_input[6, 0] = modal_input[7, 1] = -2.0 * params.k_h
+    input_matrix = modal_input @ EXCITATION_MODES[one.excitation_rows]
+    force_matrix = np.zeros((4, 8))
+    axle_map = _AXLE_FROM_MODES[:, one.output_columns]
+    force_matrix[:, 4:6] = params.k_h * axle_map
+    force_matrix[:, 6:8] = -params.k_h * axle_map
+    return MechanicalSystem(mass, damping, stiffness, input_matrix, force_matrix,
+                            np.zeros((4, 4)), ())
+
+
 def assemble_decoupled(params):
     """
     Write the corrected decoupled equations (14)-(29) for the two-bending-mode model.
@@ -187,65 +256,12 @@ def assemble_decoupled(params):
             f'got {params.carbody_bending_modes!r}')
     symmetric_mode, antisymmetric_mode = bending_modes(params)
     front_pivot = params.carbody_length_m / 2.0 + params.carbody_semi_wheelbase_m
-    eps_s = float(symmetric_mode.shape(front_pivot))
-    lam_s = float(symmetric_mode.slope(front_pivot))
-    eps_a = float(antisymmetric_mode.shape(front_pivot))
-    lam_a = float(antisymmetric_mode.slope(front_pivot))
-    a_c, a_b = params.carbody_semi_wheelbase_m, params.bogie_semi_wheelbase_m
-
-    def one_set(carbody_inertia, lever, eps, lam, mode, pitch_coupled, excitation_rows,
-                output_columns):
-        # lever: 1 for bounce (q1 = z_c), a_c for pitch (q1 = theta_c); pitch_coupled: the
-        # rotational secondary element sees the rigid carbody pitch only in the anti-set.
-        rot = 1.0 if pitch_coupled else 0.0
-        mass = np.diag([carbody_inertia, mode.modal_mass_kg, params.bogie_mass_kg,
-                        params.bogie_pitch_inertia_kgm2, params.wheelset_mass_kg,
-                        params.wheelset_mass_kg, params.track_mass_kg, params.track_mass_kg])
-
-        def matrices(k_zc, k_thc, k_zb, k_zr, k_h, k_m):
-            k = np.zeros((8, 8))
-            # (14)/(22): carbody rigid coordinate.
-            k[0, [0, 1, 2]] += 4.0 * k_zc * lever * np.array([lever, eps, -1.0])
-            k[0, [0, 1, 3]] += 4.0 * k_thc * rot * np.array([rot, lam, -1.0])
-            # (15)/(23): bending coordinate.
-            k[1, 1] += k_m
-            k[1, [0, 1, 2]] += 4.0 * k_zc * eps * np.array([lever, eps, -1.0])
-            k[1, [0, 1, 3]] += 4.0 * k_thc * lam * np.array([rot, lam, -1.0])
-            # (16)/(24): bogie bounce.
-            k[2, [2, 4]] += 4.0 * k_zb * np.array([1.0, -1.0])
-            k[2, [2, 0, 1]] += 2.0 * k_zc * np.array([1.0, -lever, -eps])
-            # (17)/(25): bogie pitch.
-            k[3, [3, 5]] += 4.0 * k_zb * a_b * np.array([a_b, -1.0])
-            k[3, [3, 0, 1]] += 2.0 * k_thc * np.array([1.0, -rot, -lam])
-            # (18)-(19)/(26)-(27): wheelsets.
-            k[4, [4, 2]] += 2.0 * k_zb * np.array([1.0, -1.0])
-            k[5, [5, 3]] += 2.0 * k_zb * np.array([1.0, -a_b])
-            k[4, [4, 6]] += 2.0 * k_h * np.array([1.0, -1.0])
-            k[5, [5, 7]] += 2.0 * k_h * np.array([1.0, -1.0])
-            # (20)-(21)/(28)-(29): track.
-            k[6, 6] += 2.0 * k_zr
-            k[7, 7] += 2.0 * k_zr
-            k[6, [6, 4]] += 2.0 * k_h * np.array([1.0, -1.0])
-            k[7, [7, 5]] += 2.0 * k_h * np.array([1.0, -1.0])
-            return k
-
-        stiffness = matrices(params.k_zc, params.k_thc, params.k_zb, params.k_zr, params.k_h,
-                             mode.modal_stiffness_n_per_m)
-        damping = matrices(params.c_zc, params.c_thc, params.c_zb, params.c_zr, 0.0,
-                           mode.modal_damping_ns_per_m)
-        modal_input = np.zeros((8, 2))
-        modal_input[4, 0] = modal_input[5, 1] = 2.0 * params.k_h
-        modal_input[6, 0] = modal_input[7, 1] = -2.0 * params.k_h
-        input_matrix = modal_input @ EXCITATION_MODES[excitation_rows]
-        force_matrix = np.zeros((4, 8))
-        axle_map = _AXLE_FROM_MODES[:, output_columns]
-        force_matrix[:, 4:6] = params.k_h * axle_map
-        force_matrix[:, 6:8] = -params.k_h * axle_map
-        return MechanicalSystem(mass, damping, stiffness, input_matrix, force_matrix,
-                                np.zeros((4, 4)), ())
-
-    symmetric = one_set(params.carbody_mass_kg, 1.0, eps_s, lam_s, symmetric_mode, False,
-                        [0, 1], [0, 1])
-    antisymmetric = one_set(params.carbody_pitch_inertia_kgm2, a_c, eps_a, lam_a,
-                            antisymmetric_mode, True, [2, 3], [2, 3])
+    symmetric = _decoupled_set(params, _DecoupledSet(
+        params.carbody_mass_kg, 1.0, float(symmetric_mode.shape(front_pivot)),
+        float(symmetric_mode.slope(front_pivot)), symmetric_mode, False, [0, 1], [0, 1]))
+    antisymmetric = _decoupled_set(params, _DecoupledSet(
+        params.carbody_pitch_inertia_kgm2, params.carbody_semi_wheelbase_m,
+        float(antisymmetric_mode.shape(front_pivot)),
+        float(antisymmetric_mode.slope(front_pivot)), antisymmetric_mode, True, [2, 3],
+        [2, 3]))
     return DecoupledSystem(symmetric, antisymmetric)

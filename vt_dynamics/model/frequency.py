@@ -342,10 +342,27 @@ class BestDamping:
     sigma_all_n: tuple
 
 
+@dataclass(frozen=True)
+class DampingSearch:
+    """
+    The search of :func:`best_primary_damping`.
+
+    Attributes
+    ----------
+    bounds : (float, float)
+        Search interval of zeta_b.
+    tolerance : float
+        Absolute tolerance of the minimiser in zeta_b.
+
+    """
+
+    bounds: tuple = DEFAULT_DAMPING_BOUNDS
+    tolerance: float = 1e-4
+
+
 def best_primary_damping(params, speed_mps, axle=4, track='low',
                          wavelength_band_m=DEFAULT_WAVELENGTH_BAND_M,
-                         n_points=DEFAULT_FREQUENCY_POINTS, bounds=DEFAULT_DAMPING_BOUNDS,
-                         tolerance=1e-4):
+                         n_points=DEFAULT_FREQUENCY_POINTS, search=DampingSearch()):
     """
     Find the primary damping ratio zeta_b minimising sigma_Q of an axle (or the worst axle).
 
@@ -362,10 +379,8 @@ def best_primary_damping(params, speed_mps, axle=4, track='low',
         1..4, or None to minimise the largest of the four.
     track, wavelength_band_m, n_points
         As for :func:`sigma_q`.
-    bounds : (float, float)
-        Search interval of zeta_b.
-    tolerance : float
-        Absolute tolerance of the minimiser in zeta_b.
+    search : DampingSearch
+        Search interval and tolerance in zeta_b.
 
     Returns
     -------
@@ -374,6 +389,7 @@ def best_primary_damping(params, speed_mps, axle=4, track='low',
     """
     if axle is not None and axle not in (1, 2, 3, 4):
         raise ValueError(f'axle = {axle!r} must be 1, 2, 3, 4 or None (the worst axle)')
+    bounds, tolerance = search.bounds, search.tolerance
     low, high = bounds
     if not 0.0 < low < high:
         raise ValueError(f'bounds = {bounds!r} must satisfy 0 < low < high')

@@ -28,12 +28,28 @@ class ParameterError(ValueError):
     """A parameter value or parameter file is invalid; the message names field, value, range."""
 
 
-def _spec(default, symbol, unit, description, minimum=0.0, minimum_inclusive=False,
-          maximum=math.inf, integer=False):
+@dataclass(frozen=True)
+class _Range:
+    """The valid values of a parameter: (minimum, maximum], or [minimum, maximum]."""
+
+    minimum: float = 0.0
+    minimum_inclusive: bool = False
+    maximum: float = math.inf
+    integer: bool = False
+
+
+#: Most parameters: a positive number.
+_POSITIVE = _Range()
+#: Dampings: zero allowed.
+_NON_NEGATIVE = _Range(minimum_inclusive=True)
+
+
+def _spec(default, symbol, unit, description, valid=_POSITIVE):
     """Declare a dataclass field with the metadata that validation and ROS descriptors use."""
     return field(default=default, metadata={
-        'symbol': symbol, 'unit': unit, 'description': description, 'minimum': minimum,
-        'minimum_inclusive': minimum_inclusive, 'maximum': maximum, 'integer': integer})
+        'symbol': symbol, 'unit': unit, 'description': description, 'minimum': valid.minimum,
+        'minimum_inclusive': valid.minimum_inclusive, 'maximum': valid.maximum,
+        'integer': valid.integer})
 
 
 @dataclass(frozen=True)
@@ -54,10 +70,11 @@ class VehicleTrackParameters:
         9.5, 'a_c', 'm', 'half the distance between the bogie pivots (2a_c = 19 m)')
     carbody_gyration_radius_m: float = _spec(7.6, 'i_c', 'm', 'carbody pitch gyration radius')
     carbody_modal_damping_ratio: float = _spec(
-        0.015, 'zeta_m', '1', 'modal damping ratio of the carbody bending modes', maximum=1.0)
+        0.015, 'zeta_m', '1', 'modal damping ratio of the carbody bending modes',
+        _Range(maximum=1.0))
     carbody_bending_modes: int = _spec(
-        2, 'n_modes', '1', 'number of free-free bending modes kept (paper: 2)', minimum=1,
-        minimum_inclusive=True, maximum=8, integer=True)
+        2, 'n_modes', '1', 'number of free-free bending modes kept (paper: 2)',
+        _Range(minimum=1, minimum_inclusive=True, maximum=8, integer=True))
     secondary_stiffness_vehicle_n_per_m: float = _spec(
         2.4e6, '4k_zc', 'N/m', 'secondary vertical stiffness, whole vehicle (2k_zc per bogie)')
     secondary_damping_vehicle_ns_per_m: float = _spec(
@@ -66,7 +83,7 @@ class VehicleTrackParameters:
         1.6e6, '2k_thc', 'N m/rad', 'carbody-bogie rotational stiffness, per bogie')
     secondary_pitch_damping_bogie_nms_per_rad: float = _spec(
         2.87e3, '2c_thc', 'N m s/rad', 'carbody-bogie rotational damping, per bogie',
-        minimum_inclusive=True)
+        _NON_NEGATIVE)
     bogie_mass_kg: float = _spec(3200.0, 'm_b', 'kg', 'bogie (suspended part) mass')
     bogie_gyration_radius_m: float = _spec(0.8, 'i_b', 'm', 'bogie pitch gyration radius')
     bogie_semi_wheelbase_m: float = _spec(
@@ -74,13 +91,13 @@ class VehicleTrackParameters:
     primary_stiffness_bogie_n_per_m: float = _spec(
         4.4e6, '4k_zb', 'N/m', 'primary vertical stiffness, per bogie (2k_zb per axle)')
     primary_damping_bogie_ns_per_m: float = _spec(
-        52.21e3, '4c_zb', 'N s/m', 'primary vertical damping, per bogie', minimum_inclusive=True)
+        52.21e3, '4c_zb', 'N s/m', 'primary vertical damping, per bogie', _NON_NEGATIVE)
     wheelset_mass_kg: float = _spec(1686.0, 'm_w', 'kg', 'wheelset (axle) mass')
     track_mass_kg: float = _spec(180.0, 'm_r', 'kg', 'equivalent track mass, per axle')
     track_stiffness_axle_n_per_m: float = _spec(
         170e6, '2k_zr', 'N/m', 'track vertical stiffness, per axle')
     track_damping_axle_ns_per_m: float = _spec(
-        52e3, '2c_zr', 'N s/m', 'track vertical damping, per axle', minimum_inclusive=True)
+        52e3, '2c_zr', 'N s/m', 'track vertical damping, per axle', _NON_NEGATIVE)
     contact_stiffness_axle_n_per_m: float = _spec(
         3.0e9, '2k_H', 'N/m', 'linearised Hertzian contact stiffness, per axle (k_H per wheel)')
 

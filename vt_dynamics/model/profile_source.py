@@ -6,6 +6,7 @@ exactly these functions, so a bag written by ``make-profile`` carries the sample
 publish with the same parameters.
 """
 
+from dataclasses import dataclass
 import math
 
 import numpy as np
@@ -16,11 +17,49 @@ from vt_dynamics.model.irregularity import (cosine_dip, read_profile_csv, SpeedS
                                             synthesise_ore_profile)
 
 
-def build_profile(track='low', wavelength_min_m=3.0, wavelength_max_m=100.0, seed=0,
-                  spacing_m=0.25, length_m=20000.0, csv_path='', defect_chainage_m=0.0,
-                  defect_length_m=1.0, defect_depth_m=0.0):
+@dataclass(frozen=True)
+class ProfileSpec:
     """
-    Build the profile that the source publishes (the node's parameters as arguments).
+    The profile the source publishes: the source node's profile parameters, same names.
+
+    Attributes
+    ----------
+    track : str
+        ORE level of the synthetic profile, ``'low'`` or ``'high'``.
+    wavelength_min_m, wavelength_max_m : float
+        Wavelength band of the synthetic profile [m].
+    seed : int
+        Random seed of the synthetic profile (>= 0).
+    spacing_m, length_m : float
+        Sample spacing and length of the synthetic profile [m].
+    csv_path : str
+        Read the profile from this CSV instead (empty: synthesise it).
+    defect_chainage_m, defect_length_m, defect_depth_m : float
+        A cosine dip added at this chainage, of this length and depth [m] (depth 0: none).
+
+    """
+
+    track: str = 'low'
+    wavelength_min_m: float = 3.0
+    wavelength_max_m: float = 100.0
+    seed: int = 0
+    spacing_m: float = 0.25
+    length_m: float = 20000.0
+    csv_path: str = ''
+    defect_chainage_m: float = 0.0
+    defect_length_m: float = 1.0
+    defect_depth_m: float = 0.0
+
+
+def build_profile(spec=None, **parameters):
+    """
+    Build the profile that the source publishes.
+
+    Parameters
+    ----------
+    spec : ProfileSpec, optional
+        The profile; without it, ``parameters`` are its fields by name (the node's
+        parameter names, so the node and ``make-profile`` pass theirs as they are).
 
     Returns
     -------
@@ -33,37 +72,43 @@ def build_profile(track='low', wavelength_min_m=3.0, wavelength_max_m=100.0, see
         Naming the parameter and the bad value; OSError for an unreadable CSV file.
 
     """
-    if csv_path:
-        chainage, z_up = read_profile_csv(csv_path)
+    spec = spec if spec is not None else ProfileSpec(**parameters)
+    if spec.csv_path:
+        chainage, z_up = read_profile_csv(spec.csv_path)
     else:
-        if track not in ('low', 'high'):
-            raise ValueError(f"track = {track!r} must be 'low' or 'high'")
-        for name, value in (('spacing_m', spacing_m), ('length_m', length_m)):
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f'{name} = {value!r} must be a positive finite number [m]')
-        if not (math.isfinite(wavelength_min_m) and math.isfinite(wavelength_max_m)
-                and 0.0 < wavelength_min_m < wavelength_max_m):
-            raise ValueError(
-                f'wavelength_min_m = {wavelength_min_m!r}, wavelength_max_m = '
-                f'{wavelength_max_m!r} must satisfy 0 < wavelength_min_m < wavelength_max_m '
-                '[m]')
-        if seed < 0:
-            raise ValueError(f'seed = {seed!r} must be >= 0')
-        profile = synthesise_ore_profile(length_m, track=track,
-                                         wavelength_band_m=(wavelength_min_m,
-                                                            wavelength_max_m), seed=seed)
-        chainage, z_up = profile.sample_uniform(spacing_m, length_m)
-    if not (math.isfinite(defect_depth_m) and defect_depth_m >= 0.0):
-        raise ValueError(f'defect_depth_m = {defect_depth_m!r} must be a finite number >= 0 '
-                         '[m]')
-    if defect_depth_m > 0.0:
-        if not (math.isfinite(defect_length_m) and defect_length_m > 0.0):
-            raise ValueError(f'defect_length_m = {defect_length_m!r} must be a positive '
+        chainage, z_up = _synthetic_profile(spec)
+    depth_m, length_m = spec.defect_depth_m, spec.defect_length_m
+    if not (math.isfinite(depth_m) and depth_m >= 0.0):
+        raise ValueError(f'defect_depth_m = {depth_m!r} must be a finite number >= 0 [m]')
+    if depth_m > 0.0:
+        if not (math.isfinite(length_m) and length_m > 0.0):
+            raise ValueError(f'defect_length_m = {length_m!r} must be a positive '
                              'finite number [m]')
-        if not math.isfinite(defect_chainage_m):
-            raise ValueError(f'defect_chainage_m = {defect_chainage_m!r} must be finite [m]')
-        z_up = z_up + cosine_dip(chainage, defect_chainage_m, defect_length_m, defect_depth_m)
+        if not math.isfinite(spec.defect_chainage_m):
+            raise ValueError(f'defect_chainage_m = {spec.defect_chainage_m!r} must be finite '
+                             '[m]')
+        z_up = z_up + cosine_dip(chainage, spec.defect_chainage_m, length_m, depth_m)
     return chainage, z_up
+
+
+def _synthetic_profile(spec):
+    """Return (chainage_m, z_up_m) of the synthetic ORE profile of ``spec``."""
+    if spec.track not in ('low', 'high'):
+        raise ValueError(f"track = {spec.track!r} must be 'low' or 'high'")
+    for name in ('spacing_m', 'length_m'):
+        value = getattr(spec, name)
+        if not (math.isfinite(value) and value > 0.0):
+            raise ValueError(f'{name} = {value!r} must be a positive finite number [m]')
+    low, high = spec.wavelength_min_m, spec.wavelength_max_m
+    if not (math.isfinite(low) and math.isfinite(high) and 0.0 < low < high):
+        raise ValueError(
+            f'wavelength_min_m = {low!r}, wavelength_max_m = {high!r} must satisfy '
+            '0 < wavelength_min_m < wavelength_max_m [m]')
+    if spec.seed < 0:
+        raise ValueError(f'seed = {spec.seed!r} must be >= 0')
+    profile = synthesise_ore_profile(spec.length_m, track=spec.track,
+                                     wavelength_band_m=(low, high), seed=spec.seed)
+    return profile.sample_uniform(spec.spacing_m, spec.length_m)
 
 
 def build_schedule(speed_mps, speed_profile, start_chainage_m):

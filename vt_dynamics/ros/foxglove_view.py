@@ -30,8 +30,8 @@ import threading
 import time
 
 from vt_dynamics import contract
-from vt_dynamics.ros.streams import StreamReader
 from vt_dynamics.ros.background import InProcessNode, message_class
+from vt_dynamics.ros.streams import StreamReader
 
 #: Keep-last depth per topic: 2 s of a 1 kHz force topic, far beyond one wait period.
 DEPTH = 2000
@@ -208,3 +208,35 @@ class FoxgloveView(InProcessNode):
             self.reader.destroy()
         finally:
             super().close()
+
+
+def start_view(host, port, namespace='/', domain_id=None):
+    """
+    Start a :class:`FoxgloveView`; returns it.
+
+    Raises
+    ------
+    ModuleNotFoundError
+        rclpy or foxglove missing (the CLI turns it into one line naming the extra).
+    ValueError
+        Bad port, or the server cannot listen there.
+
+    """
+    import foxglove  # noqa: F401 - rclpy is imported above: a missing ROS is named first
+    if not 0 <= port <= 65535:
+        raise ValueError(f'--port = {port} must be in 0..65535')
+    try:
+        return FoxgloveView(domain_id, namespace, host, port)
+    except RuntimeError as exc:  # the server could not bind (port in use, bad address)
+        raise ValueError(f'cannot start the Foxglove server on {host}:{port}: {exc}') from None
+
+
+def view_until_stopped(view, period_s=0.05):
+    """Forward until SIGINT / SIGTERM, then close the view (:meth:`FoxgloveView.pump`)."""
+    from vt_dynamics.ros.stop_signal import StopFlag
+    try:
+        with StopFlag() as stop:
+            while not stop.event.is_set():
+                view.pump(period_s)
+    finally:
+        view.close()

@@ -81,16 +81,13 @@ class NodeProcess:
         ``'vt-dynamics'``), or a path.
     args : sequence of str
         Arguments after the executable (e.g. ``['replay', 'bag']``).
-    module : str, optional
-        Run ``python -m module`` instead of ``executable``.
     code : str, optional
-        Run ``python -c code`` instead (handy for small rclpy publishers in tests).
+        Run ``python -c code`` instead of ``executable`` (handy for small rclpy publishers in
+        tests; ``python -m module`` is ``executable=sys.executable, args=['-m', module]``).
     params : dict, optional
         ROS parameters, passed as ``--ros-args -p name:=value``.
     params_file : path, optional
-        ``--params-file``.
-    remaps : dict, optional
-        ``-r from:=to``.
+        ``--params-file``. Remappings (``-r from:=to``, :func:`ros_args`) go in ``args``.
     env : dict, optional
         Environment (use :func:`vt_dynamics.ros.domain.isolated_ros_env`); default ``os.environ``.
     log_path : path, optional
@@ -105,20 +102,17 @@ class NodeProcess:
 
     """
 
-    def __init__(self, executable=None, args=(), *, module=None, code=None, params=None,
-                 params_file=None, remaps=None, env=None, log_path=None):
-        if sum(item is not None for item in (executable, module, code)) != 1:
-            raise ValueError('give exactly one of executable, module, code')
+    def __init__(self, executable=None, args=(), *, code=None, params=None, params_file=None,
+                 env=None, log_path=None):
+        if (executable is None) == (code is None):
+            raise ValueError('give exactly one of executable, code')
         if code is not None:
             command = [sys.executable, '-c', code]
-        elif module is not None:
-            command = [sys.executable, '-m', module]
         elif os.sep in executable:
             command = [executable]
         else:
             command = [console_script(executable)]
-        self.command = command + [str(arg) for arg in args] + ros_args(
-            params, params_file, remaps)
+        self.command = command + [str(arg) for arg in args] + ros_args(params, params_file)
         self.env = dict(os.environ if env is None else env)
         if log_path is None:
             handle, log_path = tempfile.mkstemp(prefix='vt_node_', suffix='.log')

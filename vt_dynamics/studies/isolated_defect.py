@@ -201,14 +201,19 @@ def p2_of(forces_n, rate_hz, wheel=0):
     return float(np.max(p2_lowpass(forces_n, rate_hz)[:, wheel]))
 
 
+#: Relative tolerance of the Radau reference of :func:`compare_p2`.
+COMPARE_RTOL = 1e-8
+
+
 def compare_p2(params, kind='joint', speed_mps=250.0 / 3.6, substeps=None, rate_hz=1000.0,
-               spacing_m=FINE_SPACING_M, reference=None, rtol=1e-8):
+               spacing_m=FINE_SPACING_M, reference=None):
     """
     Compute the leading wheel's P2 by the engine (as the node calls it) and by Radau.
 
     Both at the engine's output instants in :func:`defect_window`, through the same
     :func:`p2_lowpass`. ``reference`` (forces at those instants, from an earlier call at the
-    same rate) saves the integration.
+    same rate) saves the integration; otherwise it is integrated with rtol
+    :data:`COMPARE_RTOL`.
 
     Returns
     -------
@@ -224,7 +229,7 @@ def compare_p2(params, kind='joint', speed_mps=250.0 / 3.6, substeps=None, rate_
     stamps, forces = stamps[keep], forces[keep]
     if reference is None:
         reference = reference_forces(params, stamps / NANOSECONDS_PER_SECOND, profile,
-                                     speed_mps, 0.0, kinks, rtol=rtol)
+                                     speed_mps, 0.0, kinks, rtol=COMPARE_RTOL)
     model_p2, reference_p2 = p2_of(forces, rate_hz), p2_of(reference, rate_hz)
     return {'model_p2_n': model_p2, 'reference_p2_n': reference_p2,
             'error': model_p2 / reference_p2 - 1.0, 'stamps_ns': stamps, 'model_n': forces,

@@ -92,13 +92,15 @@ def p2_case(params, substeps=None):
 
 def p2_markdown(case):
     """Return the Markdown section of the P2 case (a level-2 heading and its text)."""
+    return '\n'.join(['## Isolated defect: the P2 force of a dipped joint', '']
+                     + _p2_method(case) + _p2_table(case) + _p2_jenkins(case)
+                     + _p2_resolution(case) + [''])
+
+
+def _p2_method(case):
+    """Return the paragraph on how P2 is computed, and a blank line."""
     kn = 1e-3
-    track = case.track
-    jenkins_gap = case.model_p2_n / case.jenkins_p2_n - 1.0
-    continuous_gap = case.reference_p2_continuous_n / case.jenkins_p2_n - 1.0
-    return '\n'.join([
-        '## Isolated defect: the P2 force of a dipped joint',
-        '',
+    return [
         f"A {case.label} at {case.speed_kmh:g} km/h, run through the engine's live path "
         "(one sample per call, as the node) at the node's default output of "
         f'{P2_OUTPUT_RATE_HZ:g} Hz with {case.substeps} substeps, profile sampled every '
@@ -110,6 +112,13 @@ def p2_markdown(case):
         f'{case.static_load_n * kn:.1f} kN excluded); the model is linear, so P2 - P0 scales '
         'with 2 alpha.',
         '',
+    ]
+
+
+def _p2_table(case):
+    """Return the table of P2 by method, and a blank line."""
+    kn = 1e-3
+    return [
         '| Quantity | Value | Against the reference |',
         '|---|---|---|',
         f'| Radau reference at the output instants [kN] | {case.reference_p2_n * kn:.2f} | |',
@@ -128,6 +137,15 @@ def p2_markdown(case):
         f'| Model output, unfiltered peak [kN] | {case.model_peak_n * kn:.1f} | '
         f'largest deviation {case.largest_raw_deviation_n * kn:.1f} kN |',
         '',
+    ]
+
+
+def _p2_jenkins(case):
+    """Return the comparison with the Jenkins formula, and a blank line."""
+    track = case.track
+    jenkins_gap = case.model_p2_n / case.jenkins_p2_n - 1.0
+    continuous_gap = case.reference_p2_continuous_n / case.jenkins_p2_n - 1.0
+    return [
         'Jenkins: P2 = P0 + 2 alpha V sqrt(Mu/(Mu+Mt)) [1 - pi Ct / (4 sqrt(Kt (Mu+Mt)))] '
         f"sqrt(Kt Mu) with the model's own per-wheel values: Mu = m_w / 2 = "
         f'{track["unsprung_mass_kg"]:g} kg, Mt = m_r / 2 = {track["track_mass_kg"]:g} kg, '
@@ -147,6 +165,12 @@ def p2_markdown(case):
         'whose responses overlap that of the joint at this speed). Nothing is tuned towards '
         'the formula.',
         '',
+    ]
+
+
+def _p2_resolution(case):
+    """Return what the output rate cannot resolve (P1)."""
+    return [
         'What the output rate cannot resolve: the P1 force, the contact peak within a '
         'millisecond of the joint, rings in the track-on-contact mode near 700 Hz, above the '
         f'Nyquist frequency of the {P2_OUTPUT_RATE_HZ:g} Hz output (500 Hz). The published '
@@ -158,7 +182,7 @@ def p2_markdown(case):
         f'{P2_CUTOFF_HZ:g} Hz) is a result of the model at its output rate. Even P2 is read '
         'at the output instants: its continuous peak between them is higher by the amount '
         'shown, a sampling effect common to the model and the reference.',
-        ''])
+    ]
 
 
 def p2_csv_rows(case):

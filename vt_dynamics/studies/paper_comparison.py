@@ -43,6 +43,83 @@ def _excess_at(params, speed_kmh, ratio, best, track, n_points, axle=STUDIED_AXL
     return float(sigma - best.sigma_n)
 
 
+class _ComparisonRows:
+    """The rows of the comparison table: (quantity, paper, this project, difference, reason)."""
+
+    def __init__(self, result):
+        self.result = result
+        self.rows = []
+
+    def add(self, quantity, paper, computed, fmt, reason):
+        """Add a row of a number: the paper's, ours, and their difference in ``fmt``."""
+        self.rows.append((quantity, format(paper, fmt), format(computed, fmt),
+                          format(computed - paper, '+' + fmt), reason))
+
+    def best(self, quantity, curve, paper):
+        """Add the row of a curve's best damping against the paper's."""
+        best = curve.best[STUDIED_AXLE]
+        excess = _excess_at(curve.params, curve.speed_kmh, paper, best, self.result.track,
+                            self.result.n_points)
+        self.add(quantity, paper, best.primary_damping_ratio, '.3f',
+                 f"{OFFSET_REASON}: Delta Q_4 at the paper's value is only {excess:.1f} N "
+                 f'above the minimum {best.sigma_n:.0f} N')
+
+
+def _force_and_damping_rows(table):
+    """Add the forces of Table 1 and the best dampings of Figs. 2-4."""
+    result = table.result
+    reference = result.reference_sigma_n
+    for axle, paper in enumerate(PAPER_FORCES_250_N, start=1):
+        table.add(f'Delta Q_{axle} at 250 km/h, Table 1 (zeta_b = 0.22, zeta_c = 0.12) [N]',
+                  paper, reference[axle - 1], '.0f',
+                  f'{100.0 * (reference[axle - 1] / paper - 1.0):+.1f} %: model assembled from '
+                  '(2)-(8), printed typos of (16), (24), (25) corrected; the paper does not '
+                  'state its integration grid')
+    for speed_kmh, paper in PAPER_BEST_BY_SPEED.items():
+        table.best(f'best zeta_b, axle 4, {speed_kmh:g} km/h', result.curve('fig2', speed_kmh),
+                   paper)
+    for value, paper in PAPER_BEST['fig3'].items():
+        table.best(f'best zeta_b, axle 4, zeta_c = {value:g}', result.curve('fig3', value),
+                   paper)
+    for value, paper in PAPER_BEST['fig4'].items():
+        table.best(f'best zeta_b, axle 4, m_w = {value:g} kg', result.curve('fig4', value),
+                   paper)
+
+
+def _wheelbase_rows(table):
+    """Add the bogie (Fig. 5) and carbody (Fig. 6) wheelbase rows."""
+    result = table.result
+    for value, paper in PAPER_BOGIE_MINIMA_N.items():
+        sigma_min = result.curve('fig5', value).best[STUDIED_AXLE].sigma_n
+        table.add(f'Delta Q_4 min, 2a_b = {value:g} m [N]', paper, sigma_min, '.0f',
+                  f'{100.0 * (sigma_min / paper - 1.0):+.1f} %; the minimum of a flat curve is '
+                  'insensitive to where the optimum lies')
+    for value, paper in PAPER_BEST['fig5'].items():
+        table.best(f'best zeta_b, axle 4, 2a_b = {value:g} m', result.curve('fig5', value),
+                   paper)
+    for value, paper in PAPER_CROSSINGS.items():
+        found = result.crossings.get(value, ())
+        quantity = f'Fig. 5: zeta_b where the 2a_b = {value:g} m curve crosses 2.56 m'
+        if found:
+            slope = _difference_slope(result, value, found[0])
+            table.add(quantity, paper, found[0], '.3f',
+                      f'the two curves part by only {abs(slope):.1f} N per 0.01 of zeta_b '
+                      'there, so a few N of model difference moves the crossing by hundredths; '
+                      'which curve is lower on which side is as the paper states')
+        else:
+            table.rows.append((quantity, format(paper, '.2f'), 'no crossing', '',
+                               'not found in (0.02, 0.6)'))
+    minima = {value: result.curve('fig6', value).best[STUDIED_AXLE].sigma_n
+              for value in (17.0, 21.0)}
+    table.add('Delta Q_4 min diminution, 2a_c = 17 m -> 21 m [N]', PAPER_CARBODY_DIMINUTION_N,
+              minima[17.0] - minima[21.0], '.0f',
+              f'difference of two minima ({minima[17.0]:.0f} N and {minima[21.0]:.0f} N), each '
+              "within ~2 % of the paper's curves; the difference amplifies their relative error")
+    for value, paper in PAPER_BEST['fig6'].items():
+        table.best(f'best zeta_b, axle 4, 2a_c = {value:g} m', result.curve('fig6', value),
+                   paper)
+
+
 def comparison_markdown(result):
     """
     Write the Markdown table "paper vs this project" with every number of Section 4.
@@ -53,79 +130,23 @@ def comparison_markdown(result):
 
     """
     track, n_points = result.track, result.n_points
-    rows = []
-
-    def add(quantity, paper, computed, fmt, reason):
-        rows.append((quantity, format(paper, fmt), format(computed, fmt),
-                     format(computed - paper, '+' + fmt), reason))
-
-    reference = result.reference_sigma_n
-    for axle, paper in enumerate(PAPER_FORCES_250_N, start=1):
-        add(f'Delta Q_{axle} at 250 km/h, Table 1 (zeta_b = 0.22, zeta_c = 0.12) [N]', paper,
-            reference[axle - 1], '.0f',
-            f'{100.0 * (reference[axle - 1] / paper - 1.0):+.1f} %: model assembled from '
-            '(2)-(8), printed typos of (16), (24), (25) corrected; the paper does not state '
-            'its integration grid')
-
-    def best_row(quantity, curve, paper):
-        best = curve.best[STUDIED_AXLE]
-        excess = _excess_at(curve.params, curve.speed_kmh, paper, best, track, n_points)
-        add(quantity, paper, best.primary_damping_ratio, '.3f',
-            f"{OFFSET_REASON}: Delta Q_4 at the paper's value is only {excess:.1f} N above "
-            f'the minimum {best.sigma_n:.0f} N')
-
-    for speed_kmh, paper in PAPER_BEST_BY_SPEED.items():
-        curve = result.curve('fig2', speed_kmh)
-        best_row(f'best zeta_b, axle 4, {speed_kmh:g} km/h', curve, paper)
-    for value, paper in PAPER_BEST['fig3'].items():
-        best_row(f'best zeta_b, axle 4, zeta_c = {value:g}', result.curve('fig3', value), paper)
-    for value, paper in PAPER_BEST['fig4'].items():
-        best_row(f'best zeta_b, axle 4, m_w = {value:g} kg', result.curve('fig4', value),
-                 paper)
-    for value, paper in PAPER_BOGIE_MINIMA_N.items():
-        curve = result.curve('fig5', value)
-        sigma_min = curve.best[STUDIED_AXLE].sigma_n
-        add(f'Delta Q_4 min, 2a_b = {value:g} m [N]', paper, sigma_min, '.0f',
-            f'{100.0 * (sigma_min / paper - 1.0):+.1f} %; the minimum of a flat curve is '
-            'insensitive to where the optimum lies')
-    for value, paper in PAPER_BEST['fig5'].items():
-        best_row(f'best zeta_b, axle 4, 2a_b = {value:g} m', result.curve('fig5', value), paper)
-    for value, paper in PAPER_CROSSINGS.items():
-        found = result.crossings.get(value, ())
-        if found:
-            slope = _difference_slope(result, value, found[0])
-            add(f'Fig. 5: zeta_b where the 2a_b = {value:g} m curve crosses 2.56 m', paper,
-                found[0], '.3f',
-                f'the two curves part by only {abs(slope):.1f} N per 0.01 of zeta_b there, so a '
-                'few N of model difference moves the crossing by hundredths; which curve is '
-                'lower on which side is as the paper states')
-        else:
-            rows.append((f'Fig. 5: zeta_b where the 2a_b = {value:g} m curve crosses 2.56 m',
-                         format(paper, '.2f'), 'no crossing', '', 'not found in (0.02, 0.6)'))
-    minima = {value: result.curve('fig6', value).best[STUDIED_AXLE].sigma_n
-              for value in (17.0, 21.0)}
-    diminution = minima[17.0] - minima[21.0]
-    add('Delta Q_4 min diminution, 2a_c = 17 m -> 21 m [N]', PAPER_CARBODY_DIMINUTION_N,
-        diminution, '.0f',
-        f'difference of two minima ({minima[17.0]:.0f} N and {minima[21.0]:.0f} N), each '
-        "within ~2 % of the paper's curves; the difference amplifies their relative error")
-    for value, paper in PAPER_BEST['fig6'].items():
-        best_row(f'best zeta_b, axle 4, 2a_c = {value:g} m', result.curve('fig6', value), paper)
-
+    table = _ComparisonRows(result)
+    _force_and_damping_rows(table)
+    _wheelbase_rows(table)
     sigma_eta_mm = 1e3 * math.sqrt(ore_band_variance(track))
+    grid = result.curves[0].damping_ratios
     lines = [
         '# Section 4 of the paper vs this project',
         '',
         f'Track level {track!r} (A = {track_level(track):.4g} m rad), wavelengths 3-100 m '
         f'(sigma_eta = {sigma_eta_mm:.2f} mm), {n_points} log-spaced integration points, '
-        f'damping grid {result.curves[0].damping_ratios.size} values '
-        f'{result.curves[0].damping_ratios[0]:.2f}-{result.curves[0].damping_ratios[-1]:.2f}; '
+        f'damping grid {grid.size} values {grid[0]:.2f}-{grid[-1]:.2f}; '
         'best dampings from a bounded scalar minimiser in (0.02, 0.6).',
         '',
         '| Quantity | Paper | This project | Difference | Reason |',
         '|---|---|---|---|---|',
     ]
-    lines += [f'| {" | ".join(row)} |' for row in rows]
+    lines += [f'| {" | ".join(row)} |' for row in table.rows]
     lines += ['', '## Trends the paper states', '', '| Paper | This project | Reproduced |',
               '|---|---|---|']
     lines += [f'| {claim} | {finding} | {"yes" if ok else "no"} |'
@@ -155,6 +176,11 @@ def trend_findings(result):
         Paper statement, what this project finds, whether it is reproduced.
 
     """
+    return _speed_findings(result) + _variation_findings(result)
+
+
+def _speed_findings(result):
+    """Return the findings on speed (Fig. 2)."""
     findings = []
     fig2 = result.figure_curves('fig2')
     table_ratio = result.params.primary_damping_ratio
@@ -198,43 +224,51 @@ def trend_findings(result):
     best_300 = result.curve('fig2', 300.0).best[STUDIED_AXLE].primary_damping_ratio
     findings.append(('the best zeta_b falls from 250 to 300 km/h (0.09 -> 0.07)',
                      f'{best_250:.3f} -> {best_300:.3f}', best_300 < best_250))
+    return findings
 
-    def family(figure):
-        curves = result.figure_curves(figure)
-        return curves, [c.best[STUDIED_AXLE].primary_damping_ratio for c in curves]
 
-    def everywhere(curves, compare):
-        """Whether each curve's Delta Q_4 compares so with the previous one at every zeta_b."""
-        return all(np.all(compare(b.sigma_n[:, 3], a.sigma_n[:, 3]))
-                   for a, b in zip(curves, curves[1:]))
+def _family(result, figure):
+    curves = result.figure_curves(figure)
+    return curves, [c.best[STUDIED_AXLE].primary_damping_ratio for c in curves]
 
-    def best_text(bests):
-        return 'best ' + ', '.join(f'{b:.3f}' for b in bests)
 
-    curves, bests = family('fig3')
-    lowers = everywhere(curves, np.less)
+def _everywhere(curves, compare):
+    """Tell whether each curve's Delta Q_4 compares so with the previous one at every zeta_b."""
+    return all(np.all(compare(b.sigma_n[:, 3], a.sigma_n[:, 3]))
+               for a, b in zip(curves, curves[1:]))
+
+
+def _best_text(bests):
+    return 'best ' + ', '.join(f'{b:.3f}' for b in bests)
+
+
+def _variation_findings(result):
+    """Return the findings on zeta_c, the axle mass and the wheelbases (Figs. 3-6)."""
+    findings = []
+    curves, bests = _family(result, 'fig3')
+    lowers = _everywhere(curves, np.less)
     findings.append(('a higher zeta_c lowers Delta Q_4 (at every zeta_b)',
                      'at every grid zeta_b' if lowers else 'not at every zeta_b', lowers))
     findings.append(('the best zeta_b is not significantly influenced by zeta_c',
-                     best_text(bests)
+                     _best_text(bests)
                      + f' for zeta_c = {", ".join(f"{c.value:g}" for c in curves)}',
                      max(bests) - min(bests) < 0.03))
-    curves, bests = family('fig4')
-    raises = everywhere(curves, np.greater)
+    curves, bests = _family(result, 'fig4')
+    raises = _everywhere(curves, np.greater)
     findings.append(('heavier axles raise Delta Q_4 and lower the best zeta_b',
                      ('higher at every grid zeta_b' if raises else 'not higher everywhere')
-                     + '; ' + best_text(bests),
+                     + '; ' + _best_text(bests),
                      raises and all(b < a for a, b in zip(bests, bests[1:]))))
-    curves, bests = family('fig6')
-    lowers = everywhere(curves, np.less)
+    curves, bests = _family(result, 'fig6')
+    lowers = _everywhere(curves, np.less)
     findings.append(('a longer carbody wheelbase lowers Delta Q_4 irrespective of zeta_b',
                      'at every grid zeta_b' if lowers else 'not at every zeta_b', lowers))
     findings.append(('the best zeta_b does not change with the carbody wheelbase',
-                     best_text(bests) + f' (spread {max(bests) - min(bests):.3f})',
+                     _best_text(bests) + f' (spread {max(bests) - min(bests):.3f})',
                      max(bests) - min(bests) < 0.01))
-    curves, bests = family('fig5')
+    curves, bests = _family(result, 'fig5')
     findings.append(('a shorter bogie wheelbase raises the best zeta_b (0.09 -> 0.11)',
-                     best_text(bests)
+                     _best_text(bests)
                      + ' for 2a_b = ' + ', '.join(f'{c.value:g}' for c in curves) + ' m',
                      bests[0] > bests[1]))
     return findings

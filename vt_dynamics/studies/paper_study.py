@@ -7,7 +7,7 @@ carbody wheelbase at 250 km/h in Figs. 3-6). This module computes them (numpy/sc
 the command line renders CSV, figures and the comparison with the paper.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import brentq
@@ -135,14 +135,21 @@ def kmh_to_mps(speed_kmh):
     return float(speed_kmh) / 3.6
 
 
+@dataclass(frozen=True)
+class CrossingScan:
+    """The scan of :func:`curve_crossings`: ``points`` values of zeta_b over ``bounds``."""
+
+    bounds: tuple = DEFAULT_DAMPING_BOUNDS
+    points: int = 30
+
+
 def curve_crossings(params_a, params_b, speed_mps, axle=STUDIED_AXLE, track='low',
-                    n_points=DEFAULT_FREQUENCY_POINTS, bounds=DEFAULT_DAMPING_BOUNDS,
-                    n_scan=30):
+                    n_points=DEFAULT_FREQUENCY_POINTS, scan=CrossingScan()):
     """
     Primary damping ratios where the sigma_Q(zeta_b) curves of two parameter sets cross.
 
-    Sign changes of the difference are bracketed on a scan of ``n_scan`` values over
-    ``bounds`` and refined with Brent's method to 1e-6.
+    Sign changes of the difference are bracketed on the ``scan`` (:class:`CrossingScan`) and
+    refined with Brent's method to 1e-6.
 
     Returns
     -------
@@ -158,10 +165,10 @@ def curve_crossings(params_a, params_b, speed_mps, axle=STUDIED_AXLE, track='low
                      - sigma_q(params_b.with_damping_ratios(primary=ratio), speed_mps, track,
                                n_points=n_points)[axle_index])
 
-    scan = np.linspace(bounds[0], bounds[1], int(n_scan))
-    values = [difference(ratio) for ratio in scan]
+    ratios = np.linspace(scan.bounds[0], scan.bounds[1], int(scan.points))
+    values = [difference(ratio) for ratio in ratios]
     crossings = []
-    for low, high, f_low, f_high in zip(scan[:-1], scan[1:], values[:-1], values[1:]):
+    for low, high, f_low, f_high in zip(ratios[:-1], ratios[1:], values[:-1], values[1:]):
         if f_low == 0.0:
             crossings.append(float(low))
         elif f_low * f_high < 0.0:
@@ -169,49 +176,15 @@ def curve_crossings(params_a, params_b, speed_mps, axle=STUDIED_AXLE, track='low
     return tuple(crossings)
 
 
-def paper_sweep_spec(params=None, track='low', n_points=DEFAULT_FREQUENCY_POINTS,
-                     damping_ratios=PAPER_DAMPING_GRID, speeds_kmh=FIG2_SPEEDS_KMH,
-                     variations=PAPER_VARIATIONS, tolerance=1e-4, fig2_best_axles=(1, 2, 3, 4)):
+@dataclass(frozen=True)
+class StudyPlan:
     """
-    Return Figs. 2-6 as a parameter sweep, one block per figure (``paper_figures.yaml``).
+    What :func:`run_study` computes (the defaults are the paper's Section 4).
 
-    Fig. 2 sweeps the speed, Figs. 3-6 their parameter at :data:`REFERENCE_SPEED_KMH`; every
-    block sweeps ``damping_ratios``; the arguments are those of :func:`run_study`.
-    """
-    params = VehicleTrackParameters() if params is None else params
-    ratios = tuple(float(ratio) for ratio in np.asarray(damping_ratios, dtype=float))
-    damping = (PRIMARY_RATIO_AXIS, ratios)
-    blocks = [Block('fig2', (damping,), tuple(float(v) for v in speeds_kmh), (track,),
-                    tuple(fig2_best_axles))]
-    for variation in variations:
-        blocks.append(Block(variation.figure,
-                            ((variation.key, tuple(float(v) for v in variation.values)), damping),
-                            (REFERENCE_SPEED_KMH,), (track,), (STUDIED_AXLE,)))
-    return SweepSpec(tuple(blocks), params, int(n_points), float(tolerance))
-
-
-def study_curves(spec, results):
-    """Return the :class:`SweepCurve` objects of a computed paper sweep (results in order)."""
-    curves = []
-    for curve, result in zip(spec.curves(), results):
-        key, value = curve.inputs[0] if curve.inputs else ('speed_kmh', curve.speed_kmh)
-        curves.append(SweepCurve(curve.block, key, float(value), curve.speed_kmh, curve.params,
-                                 np.asarray(curve.damping_ratios, dtype=float), result.sigma_n,
-                                 result.best))
-    return curves
-
-
-def run_study(params=None, track='low', n_points=DEFAULT_FREQUENCY_POINTS,
-              damping_ratios=PAPER_DAMPING_GRID, speeds_kmh=FIG2_SPEEDS_KMH,
-              variations=PAPER_VARIATIONS, tolerance=1e-4, fig2_best_axles=(1, 2, 3, 4),
-              crossing_scan=30, progress=None, p2=True):
-    """
-    Compute every curve of Figs. 2-6 with the best dampings and the Fig. 5 crossings.
-
-    Parameters
+    Attributes
     ----------
-    params : VehicleTrackParameters, optional
-        Reference parameter set (Table 1 when omitted).
+    params : VehicleTrackParameters or None
+        Reference parameter set (None: Table 1).
     track : str or float
         ORE level preset or A [m rad].
     n_points : int
@@ -228,23 +201,79 @@ def run_study(params=None, track='low', n_points=DEFAULT_FREQUENCY_POINTS,
         Axles whose best damping is searched on each Fig. 2 curve.
     crossing_scan : int
         Scan points that bracket the Fig. 5 crossings before refinement.
-    progress : callable, optional
-        Called with a short status string before each step.
     p2 : bool
         Also run the P2 case (a dipped joint through the engine and a Radau reference, about
         10 s; :mod:`.p2_report`).
+
+    """
+
+    params: VehicleTrackParameters = None
+    track: object = 'low'
+    n_points: int = DEFAULT_FREQUENCY_POINTS
+    damping_ratios: object = field(default_factory=lambda: PAPER_DAMPING_GRID)
+    speeds_kmh: tuple = FIG2_SPEEDS_KMH
+    variations: tuple = PAPER_VARIATIONS
+    tolerance: float = 1e-4
+    fig2_best_axles: tuple = (1, 2, 3, 4)
+    crossing_scan: int = 30
+    p2: bool = True
+
+    def reference_params(self):
+        """Return the reference parameter set (Table 1 when none is given)."""
+        return VehicleTrackParameters() if self.params is None else self.params
+
+
+def paper_sweep_spec(plan=StudyPlan()):
+    """
+    Return Figs. 2-6 as a parameter sweep, one block per figure (``paper_figures.yaml``).
+
+    Fig. 2 sweeps the speed, Figs. 3-6 their parameter at :data:`REFERENCE_SPEED_KMH`; every
+    block sweeps the plan's ``damping_ratios`` (:class:`StudyPlan`, as for :func:`run_study`).
+    """
+    ratios = tuple(float(ratio) for ratio in np.asarray(plan.damping_ratios, dtype=float))
+    damping = (PRIMARY_RATIO_AXIS, ratios)
+    blocks = [Block('fig2', (damping,), tuple(float(v) for v in plan.speeds_kmh), (plan.track,),
+                    tuple(plan.fig2_best_axles))]
+    for variation in plan.variations:
+        blocks.append(Block(variation.figure,
+                            ((variation.key, tuple(float(v) for v in variation.values)), damping),
+                            (REFERENCE_SPEED_KMH,), (plan.track,), (STUDIED_AXLE,)))
+    return SweepSpec(tuple(blocks), plan.reference_params(), int(plan.n_points),
+                     float(plan.tolerance))
+
+
+def study_curves(spec, results):
+    """Return the :class:`SweepCurve` objects of a computed paper sweep (results in order)."""
+    curves = []
+    for curve, result in zip(spec.curves(), results):
+        key, value = curve.inputs[0] if curve.inputs else ('speed_kmh', curve.speed_kmh)
+        curves.append(SweepCurve(curve.block, key, float(value), curve.speed_kmh, curve.params,
+                                 np.asarray(curve.damping_ratios, dtype=float), result.sigma_n,
+                                 result.best))
+    return curves
+
+
+def run_study(plan=StudyPlan(), progress=None):
+    """
+    Compute every curve of Figs. 2-6 with the best dampings and the Fig. 5 crossings.
+
+    Parameters
+    ----------
+    plan : StudyPlan
+        What to compute (default: the paper's Section 4 with Table 1).
+    progress : callable, optional
+        Called with a short status string before each step.
 
     Returns
     -------
     StudyResult
 
     """
-    params = VehicleTrackParameters() if params is None else params
+    params, track, n_points = plan.reference_params(), plan.track, plan.n_points
     report = progress if progress is not None else (lambda message: None)
     reference_speed = kmh_to_mps(REFERENCE_SPEED_KMH)
     # The curves are the sweep's (the same functions, one curve per task).
-    spec = paper_sweep_spec(params, track, n_points, damping_ratios, speeds_kmh, variations,
-                            tolerance, fig2_best_axles)
+    spec = paper_sweep_spec(plan)
     results = []
     for curve in spec.curves():
         value = f'{curve.inputs[0][0]} = {curve.inputs[0][1]:g}' if curve.inputs else (
@@ -253,22 +282,28 @@ def run_study(params=None, track='low', n_points=DEFAULT_FREQUENCY_POINTS,
         results.append(evaluate_curve(curve))
     curves = study_curves(spec, results)
 
-    crossings = {}
-    bogie = next((v for v in variations if v.key == 'bogie_wheelbase_m'), None)
-    if bogie is not None and np.any(np.isclose(bogie.values, 2.0 * params.bogie_semi_wheelbase_m)):
-        reference_value = 2.0 * params.bogie_semi_wheelbase_m
-        for value in bogie.values:
-            if np.isclose(value, reference_value):
-                continue
-            report(f'fig5: crossing of 2a_b = {value:g} m with {reference_value:g} m')
-            crossings[float(value)] = curve_crossings(
-                bogie.apply(params, value), params, reference_speed, STUDIED_AXLE, track,
-                n_points=n_points, n_scan=crossing_scan)
-
+    crossings = _bogie_crossings(plan, params, report)
     reference_sigma = sigma_q(params, reference_speed, track, n_points=n_points)
     p2_result = None
-    if p2:
+    if plan.p2:
         report('P2: a dipped joint through the engine and a Radau reference')
         p2_result = p2_case(params)
     return StudyResult(params, track, int(n_points), reference_sigma, tuple(curves), crossings,
                        p2_result)
+
+
+def _bogie_crossings(plan, params, report):
+    """Return {2a_b [m]: crossings with the reference curve} of the Fig. 5 variation."""
+    crossings = {}
+    bogie = next((v for v in plan.variations if v.key == 'bogie_wheelbase_m'), None)
+    reference_value = 2.0 * params.bogie_semi_wheelbase_m
+    if bogie is None or not np.any(np.isclose(bogie.values, reference_value)):
+        return crossings
+    for value in bogie.values:
+        if np.isclose(value, reference_value):
+            continue
+        report(f'fig5: crossing of 2a_b = {value:g} m with {reference_value:g} m')
+        crossings[float(value)] = curve_crossings(
+            bogie.apply(params, value), params, kmh_to_mps(REFERENCE_SPEED_KMH), STUDIED_AXLE,
+            plan.track, n_points=plan.n_points, scan=CrossingScan(points=plan.crossing_scan))
+    return crossings

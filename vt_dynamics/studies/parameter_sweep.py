@@ -20,8 +20,9 @@ import math
 import os
 
 import numpy as np
-from vt_dynamics.model.frequency import (best_primary_damping, DEFAULT_DAMPING_BOUNDS,
-                                         DEFAULT_FREQUENCY_POINTS, sigma_q_sweep)
+from vt_dynamics.model.frequency import (best_primary_damping, DampingSearch,
+                                         DEFAULT_DAMPING_BOUNDS, DEFAULT_FREQUENCY_POINTS,
+                                         sigma_q_sweep)
 from vt_dynamics.model.ore import track_level
 from vt_dynamics.model.parameters import (DAMPING_RATIO_KEYS, field_metadata, field_names,
                                           ParameterError, VehicleTrackParameters)
@@ -358,8 +359,9 @@ def evaluate_curve(curve):
     speed_mps = curve.speed_kmh / 3.6
     sigma = sigma_q_sweep(curve.params, [speed_mps], curve.damping_ratios, curve.track,
                           n_points=curve.n_points)[0]
+    search = DampingSearch(tolerance=curve.tolerance)
     best = {axle: best_primary_damping(curve.params, speed_mps, axle, curve.track,
-                                       n_points=curve.n_points, tolerance=curve.tolerance)
+                                       n_points=curve.n_points, search=search)
             for axle in curve.best_axles}
     return CurveResult(sigma, best)
 

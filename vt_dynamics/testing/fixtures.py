@@ -64,7 +64,7 @@ def start_node(ros_env, tmp_path):
 
     def start(executable=None, args=(), **kwargs):
         kwargs.setdefault('env', ros_env)
-        label = (executable or kwargs.get('module') or 'python').replace('/', '_')
+        label = (executable or 'python').replace('/', '_')
         kwargs.setdefault('log_path', tmp_path / f'{label}-{len(started)}.log')
         node = NodeProcess(executable, args, **kwargs)
         started.append(node)

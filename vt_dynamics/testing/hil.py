@@ -25,6 +25,7 @@ Example::
 """
 
 from array import array
+from dataclasses import dataclass
 import math
 import os
 from pathlib import Path
@@ -51,6 +52,16 @@ from vt_dynamics.testing.hil_probe import ForceRecorder, HilProbe  # noqa: F401
 from vt_dynamics.testing.hil_report import grid_loss, HilReport  # noqa: F401
 
 
+@dataclass(frozen=True)
+class HilTiming:
+    """The clocks of a :class:`HilRun`."""
+
+    #: Period of the CPU / RSS samples [s].
+    meter_period_s: float = 1.0
+    #: Time allowed for start-up and matching [s].
+    start_timeout_s: float = 30.0
+
+
 class HilRun:
     """
     The project's nodes as separate processes on an isolated domain, driven from a probe.
@@ -61,18 +72,14 @@ class HilRun:
         Child environment (default :func:`isolated_ros_env`: a fresh domain, localhost).
     node_params : dict, optional
         ``-p`` parameters of the dynamics node (input limits go into :meth:`limits`).
-    monitor : bool
-        Also start the force monitor.
-    monitor_params : dict, optional
-        ``-p`` parameters of the force monitor.
+    monitor : bool or dict
+        Also start the force monitor; a dict gives its ``-p`` parameters.
     log_dir : path, optional
         Folder of the node logs (default a new temporary folder).
     diagnostics : bool
         Also record ``/diagnostics`` (``self.diagnostics``, a probe Collector).
-    meter_period_s : float
-        Period of the CPU / RSS samples [s].
-    start_timeout_s : float
-        Time allowed for start-up and matching [s].
+    timing : HilTiming, optional
+        Period of the CPU / RSS samples and the time allowed for start-up and matching.
     dynamics_code : str, optional
         Python code to run in place of the dynamics node (a stand-in, e.g. a plain relay that
         measures what rclpy and DDS alone cost); it must log ``ready: `` once up and
@@ -85,21 +92,21 @@ class HilRun:
 
     """
 
-    def __init__(self, env=None, node_params=None, monitor=False, monitor_params=None,
-                 log_dir=None, diagnostics=False, meter_period_s=1.0, start_timeout_s=30.0,
-                 dynamics_code=None):
+    def __init__(self, env=None, node_params=None, monitor=False, log_dir=None,
+                 diagnostics=False, timing=None, dynamics_code=None):
         self.env = dict(env) if env is not None else isolated_ros_env()
         self.domain_id = int(self.env['ROS_DOMAIN_ID'])
         self.node_params = dict(node_params or {})
-        self.monitor_params = dict(monitor_params or {})
-        self.with_monitor = bool(monitor)
+        self.with_monitor = monitor is True or isinstance(monitor, dict)
+        self.monitor_params = dict(monitor) if isinstance(monitor, dict) else {}
         self.with_diagnostics = bool(diagnostics)
         self.dynamics_code = dynamics_code
         self.log_dir = Path(log_dir) if log_dir is not None else Path(
             tempfile.mkdtemp(prefix='vt_hil_'))
-        self.start_timeout_s = float(start_timeout_s)
+        timing = timing if timing is not None else HilTiming()
+        self.start_timeout_s = float(timing.start_timeout_s)
         self.period_ns = rate_to_period_ns(float(self.node_params.get('rate_hz', 1000.0)))
-        self.meter = ProcessMeter(meter_period_s)
+        self.meter = ProcessMeter(timing.meter_period_s)
         self.nodes = {}
         self.probe = None
         self.recorders = []
