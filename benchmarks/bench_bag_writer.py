@@ -46,8 +46,8 @@ else:
 from vt_dynamics import contract  # noqa: E402
 from vt_dynamics.io import mcap_batch  # noqa: E402
 from vt_dynamics.io.bags import BagWriter, iter_raw_messages, write_irregularity  # noqa: E402
-from vt_dynamics.io.cdr import encode_wrench_stamped_array  # noqa: E402
-from vt_dynamics.io.processing import ENCODE_CHUNK_STEPS, encode_wrench_stamped  # noqa: E402
+from vt_dynamics.io.cdr import encode_wrench_stamped, encode_wrench_stamped_array  # noqa: E402
+from vt_dynamics.io.processing import ENCODE_CHUNK_STEPS  # noqa: E402
 from vt_dynamics.io.processing import run_bag, write_force_bag  # noqa: E402
 from vt_dynamics.model.parameters import VehicleTrackParameters  # noqa: E402
 from vt_dynamics.model.profile_source import (build_profile, build_schedule,  # noqa: E402

@@ -24,10 +24,11 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[2] / 'vt_dynamics'
 CONTRACT = PACKAGE / 'contract.py'
 #: The folders (and top-level modules) of the package, and what each may import of the package.
-_BASE = {'contract', 'files', '__version__'}
+_BASE = {'contract', 'files', 'checks', '__version__'}
 MAY_IMPORT = {
     'contract': set(),
     'files': set(),
+    'checks': set(),
     'model': _BASE,
     'engine': _BASE | {'model'},
     'analysis': _BASE | {'model'},

@@ -17,9 +17,9 @@ import pytest
 from vt_dynamics import contract
 from vt_dynamics.io.bags import BagError, BagWriter, iter_raw_messages, typestore
 from vt_dynamics.io.bags import write_irregularity
-from vt_dynamics.io.cdr import encode_point_stamped, encode_wrench_stamped_array
+from vt_dynamics.io.cdr import (encode_point_stamped, encode_wrench_stamped,
+                                encode_wrench_stamped_array)
 from vt_dynamics.io.cdr import WrenchTemplate
-from vt_dynamics.io.processing import encode_wrench_stamped
 from vt_dynamics.io.processing import OutputSelection, write_force_bag
 
 FRAMES = ('axle_1', 'a', 'carbody_front_pivot', 'axle_4_long_frame')

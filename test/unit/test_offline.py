@@ -14,8 +14,8 @@ from vt_dynamics.cli.main import main
 from vt_dynamics.engine import StreamingEngine
 from vt_dynamics.io.bags import BagWriter, read_accelerations, read_forces, read_irregularity
 from vt_dynamics.io.bags import typestore, write_irregularity
-from vt_dynamics.io.processing import compute_outputs, encode_accel_stamped
-from vt_dynamics.io.processing import encode_wrench_stamped
+from vt_dynamics.io.cdr import encode_accel_stamped, encode_wrench_stamped
+from vt_dynamics.io.processing import compute_outputs
 from vt_dynamics.model.parameters import VehicleTrackParameters
 from vt_dynamics.model.profile_source import build_profile, build_schedule, relative_stamps_ns
 

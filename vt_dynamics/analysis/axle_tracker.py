@@ -14,14 +14,8 @@ import numpy as np
 from vt_dynamics.analysis.running import (BACKWARDS, GAP, PERIOD_CHANGE, REPEAT, RunRms,
                                           SlidingRms, StampedStream)
 from vt_dynamics.analysis.spectra import WelchEstimator
+from vt_dynamics.checks import require_positive
 from vt_dynamics.contract import NANOSECONDS_PER_SECOND
-
-
-def require_positive(name, value, unit):
-    """Return ``value`` as a float if it is a positive finite number, else raise ValueError."""
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
-        raise ValueError(f'{name} = {value!r} must be a positive finite number [{unit}]')
-    return float(value)
 
 
 class AxleTracker:

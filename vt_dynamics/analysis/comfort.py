@@ -349,10 +349,8 @@ def sperling_index_from_psd(frequency_hz, psd, band_edges_hz=SPERLING_BAND_EDGES
 
     Parameters
     ----------
-    frequency_hz : array_like
-        f [Hz], shape (n,), increasing.
-    psd : array_like
-        One-sided PSD [(m/s^2)^2/Hz], shape (n,) or (n, k).
+    frequency_hz, psd
+        As for :func:`weighted_rms_from_psd`.
     band_edges_hz : sequence of float
         Increasing band edges [Hz], > 0 (default 0.5 Hz bands from 0.5 to 30 Hz).
 

@@ -9,11 +9,7 @@ import math
 
 import numpy as np
 
-
-def _require_positive_int(name, value):
-    if isinstance(value, bool) or int(value) != value or int(value) < 1:
-        raise ValueError(f'{name} = {value!r} must be an integer >= 1')
-    return int(value)
+from vt_dynamics.checks import require_int
 
 
 def _as_finite_1d(name, values):
@@ -45,8 +41,8 @@ class SlidingRms:
     """
 
     def __init__(self, window_samples, resum_every=None):
-        self._window = _require_positive_int('window_samples', window_samples)
-        resum = self._window if resum_every is None else _require_positive_int(
+        self._window = require_int('window_samples', window_samples)
+        resum = self._window if resum_every is None else require_int(
             'resum_every', resum_every)
         if resum > self._window:
             raise ValueError(

@@ -17,19 +17,14 @@ import math
 
 import numpy as np
 
+from vt_dynamics.checks import require_positive
+
 #: Label of the frequency row in a packed spectrum.
 FREQUENCY_ROW_LABEL = 'frequency_hz'
 #: Default label of the PSD row in a packed spectrum (a force PSD).
 FORCE_PSD_ROW_LABEL = 'psd_n2_per_hz'
 #: Label of the bin dimension in a packed spectrum.
 BIN_DIMENSION_LABEL = 'frequency_bin'
-
-
-def _require_positive_finite(name, value, unit):
-    number = float(value)
-    if not math.isfinite(number) or number <= 0.0:
-        raise ValueError(f'{name} = {value!r} must be a positive finite number [{unit}]')
-    return number
 
 
 def welch_psd(values, sample_rate_hz, segment_samples):
@@ -51,7 +46,7 @@ def welch_psd(values, sample_rate_hz, segment_samples):
         (frequency_hz, psd): shapes (segment_samples // 2 + 1,); psd in unit^2/Hz.
 
     """
-    rate = _require_positive_finite('sample_rate_hz', sample_rate_hz, 'Hz')
+    rate = require_positive('sample_rate_hz', sample_rate_hz, 'Hz')
     if isinstance(segment_samples, bool) or int(segment_samples) != segment_samples \
             or int(segment_samples) < 2:
         raise ValueError(f'segment_samples = {segment_samples!r} must be an integer >= 2')
@@ -139,9 +134,9 @@ class WelchEstimator:
         self._configure(sample_rate_hz, window_s, segment_s)
 
     def _configure(self, sample_rate_hz, window_s, segment_s):
-        rate = _require_positive_finite('sample_rate_hz', sample_rate_hz, 'Hz')
-        window = _require_positive_finite('window_s', window_s, 's')
-        segment = _require_positive_finite('segment_s', segment_s, 's')
+        rate = require_positive('sample_rate_hz', sample_rate_hz, 'Hz')
+        window = require_positive('window_s', window_s, 's')
+        segment = require_positive('segment_s', segment_s, 's')
         segment_samples = int(round(segment * rate))
         window_samples = int(round(window * rate))
         if segment_samples < 2:

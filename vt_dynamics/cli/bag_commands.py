@@ -20,13 +20,11 @@ CONTRACT_TOPICS = contract.RECORDED_TOPICS
 
 def register(subparsers):
     """Add the ``replay`` and ``record`` subcommands."""
-    replay = subparsers.add_parser(
-        'replay', help='publish a bag on its topics with the recorded timing',
-        description='Publish the messages of a rosbag2 bag (folder or .mcap/.db3 file) on '
-                    'their topics, timed by their bag timestamps divided by --rate.')
-    replay.add_argument('bag', help='bag folder or bare .mcap / .db3 file')
-    replay.add_argument('--topics', nargs='+', metavar='TOPIC',
-                        help='replay only these topics (default: all)')
+    replay = _bag_parser(subparsers, ('replay', 'bag'), (
+        'publish a bag on its topics with the recorded timing',
+        'Publish the messages of a rosbag2 bag (folder or .mcap/.db3 file) on their topics, '
+        'timed by their bag timestamps divided by --rate.',
+        'bag folder or bare .mcap / .db3 file', 'replay only these topics (default: all)'))
     replay.add_argument('--rate', type=float, default=1.0,
                         help='playback speed factor, > 0 (2 = twice as fast; default 1)')
     replay.add_argument('--clock', action='store_true',
@@ -53,14 +51,12 @@ def register(subparsers):
                              f'{MATCH_SETTLE_S} s more for the matching to settle')
     replay.set_defaults(func=run_replay)
 
-    record = subparsers.add_parser(
-        'record', help='record topics into a bag (readable even if killed)',
-        description='Record topics into a rosbag2 bag. The bag is flushed twice a second, so '
-                    'Ctrl-C, SIGTERM or even SIGKILL loses at most the last second.')
-    record.add_argument('out', help='output bag folder')
-    record.add_argument('--topics', nargs='+', metavar='TOPIC',
-                        help='topics to record, each with anything under it (default: '
-                             + ', '.join(CONTRACT_TOPICS) + ')')
+    record = _bag_parser(subparsers, ('record', 'out'), (
+        'record topics into a bag (readable even if killed)',
+        'Record topics into a rosbag2 bag. The bag is flushed twice a second, so Ctrl-C, '
+        'SIGTERM or even SIGKILL loses at most the last second.', 'output bag folder',
+        'topics to record, each with anything under it (default: '
+        + ', '.join(CONTRACT_TOPICS) + ')'))
     record.add_argument('--storage', choices=STORAGES, default='mcap',
                         help='storage plugin (default mcap)')
     record.add_argument('--duration', type=float, metavar='D',
@@ -76,6 +72,15 @@ def register(subparsers):
     record.add_argument('--qos-depth', type=int, default=1000,
                         help='keep-last depth of the subscriptions (default 1000)')
     record.set_defaults(func=run_record)
+
+
+def _bag_parser(subparsers, names, texts):
+    """Add a subcommand with a bag path and ``--topics``: (command, path) and their texts."""
+    (command, path), (summary, description, path_help, topics_help) = names, texts
+    parser = subparsers.add_parser(command, help=summary, description=description)
+    parser.add_argument(path, help=path_help)
+    parser.add_argument('--topics', nargs='+', metavar='TOPIC', help=topics_help)
+    return parser
 
 
 def run_replay(args):

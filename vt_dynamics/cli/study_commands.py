@@ -13,6 +13,7 @@ import sys
 
 import numpy as np
 
+from vt_dynamics.checks import require_int
 from vt_dynamics.cli.main import CliError
 from vt_dynamics.files import atomic_write
 from vt_dynamics.model.frequency import best_primary_damping, DEFAULT_FREQUENCY_POINTS, sigma_q
@@ -103,16 +104,6 @@ def _parse_track(text):
     return value
 
 
-def _parse_positive_int(option, text, minimum):
-    try:
-        value = int(text)
-    except (TypeError, ValueError):
-        raise CliError(f'{option} {text!r} must be an integer >= {minimum}') from None
-    if value < minimum:
-        raise CliError(f'{option} {text!r} must be an integer >= {minimum}')
-    return value
-
-
 # ---------------------------------------------------------------------------------------------
 # study
 # ---------------------------------------------------------------------------------------------
@@ -122,7 +113,7 @@ def run_study_command(args):
     track = _parse_track(args.track)
     default_points = QUICK_POINTS if args.quick else DEFAULT_FREQUENCY_POINTS
     n_points = (default_points if args.points is None
-                else _parse_positive_int('--points', args.points, 16))
+                else require_int('--points', args.points, 16, ' '))
     params = _load_params(args.params)
     out_dir = args.out
     if os.path.exists(out_dir) and not os.path.isdir(out_dir):

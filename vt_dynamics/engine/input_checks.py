@@ -8,6 +8,7 @@ from how the engine then steps: the node counts the verdicts, and the bag reader
 from dataclasses import dataclass
 import math
 
+from vt_dynamics.checks import require_positive
 from vt_dynamics.contract import NANOSECONDS_PER_SECOND
 
 from vt_dynamics.engine.force_model import EngineError
@@ -27,34 +28,25 @@ RESYNC_KINDS = ('gap',)
 
 @dataclass(frozen=True)
 class InputLimits:
-    """
-    Plausibility limits for incoming irregularity samples.
+    """Plausibility limits for incoming irregularity samples (each positive and finite)."""
 
-    Attributes
-    ----------
-    max_irregularity_m : float
-        Largest accepted |z| [m].
-    max_speed_mps : float
-        Largest accepted implied speed between consecutive samples [m/s].
-    max_gap_m : float
-        A chainage step above this starts a re-synchronisation [m].
-    max_gap_s : float
-        A time step above this starts a re-synchronisation [s].
-
-    """
-
+    #: Largest accepted |z| [m].
     max_irregularity_m: float = 0.1
+    #: Largest accepted implied speed between consecutive samples [m/s].
     max_speed_mps: float = 120.0
+    #: A chainage step above this starts a re-synchronisation [m].
     max_gap_m: float = 5.0
+    #: A time step above this starts a re-synchronisation [s].
     max_gap_s: float = 2.0
 
     def __post_init__(self):
-        """Check every limit is positive and finite."""
-        for name in ('max_irregularity_m', 'max_speed_mps', 'max_gap_m', 'max_gap_s'):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
-                    math.isfinite(value) and value > 0.0):
-                raise EngineError(f'{name} = {value!r} must be a positive finite number')
+        """Check every limit is positive and finite (:func:`vt_dynamics.checks`)."""
+        for name, unit in (('max_irregularity_m', 'm'), ('max_speed_mps', 'm/s'),
+                           ('max_gap_m', 'm'), ('max_gap_s', 's')):
+            try:
+                require_positive(name, getattr(self, name), unit)
+            except ValueError as exc:
+                raise EngineError(str(exc)) from None
 
 
 def classify_sample(limits, stamp, x, z, has_prev, prev_t, prev_x):

@@ -41,7 +41,7 @@ class EngineOutput:
     accelerations_up_mps2 : numpy.ndarray
         Vertical carbody acceleration at :data:`.force_model.ACCELERATION_POINTS` (above the
         front pivot, centre, above the rear pivot) [m/s^2, positive up, REP 103], shape (n, 3),
-        at the same stamps.
+        at the same stamps; NaN (not known) when the output was made without them.
 
     """
 
@@ -51,9 +51,10 @@ class EngineOutput:
     accelerations_up_mps2: np.ndarray = None
 
     def __post_init__(self):
-        """Give an output without accelerations an empty (0, 3) array."""
+        """Give an output made without accelerations NaN ones, shape (n, 3): not known."""
         if self.accelerations_up_mps2 is None:
-            self.accelerations_up_mps2 = np.empty((len(self.stamps_ns), len(ACCELERATION_POINTS)))
+            self.accelerations_up_mps2 = np.full((len(self.stamps_ns), len(ACCELERATION_POINTS)),
+                                                 np.nan)
 
 
 def engine_output(steps, events):

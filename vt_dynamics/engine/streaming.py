@@ -101,7 +101,9 @@ class StreamingEngine:
     ----------
     params : VehicleTrackParameters
     rate_hz : float
-        Internal step rate; the period must be a whole number of nanoseconds.
+        Output (sample) rate [Hz]: one output step every 1/rate_hz, on the grid
+        t_origin + k / rate_hz; the period must be a whole number of nanoseconds. The model
+        steps internally at ``rate_hz * substeps``.
     limits : InputLimits
         Plausibility limits for the input.
     block_length : int

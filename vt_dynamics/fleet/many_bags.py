@@ -20,32 +20,21 @@ from vt_dynamics.fleet.tables import write_table
 
 @dataclass(frozen=True)
 class FleetJob:
-    """
-    One many-bag run.
+    """One many-bag run."""
 
-    Attributes
-    ----------
-    inputs : tuple of str
-        Bag folders, .mcap/.db3 files, folders searched for bags, globs or @LIST.txt.
-    out_dir, table : Path
-        Output folder (force bags and records) and the summary table (.parquet or .csv).
-    settings : FleetSettings
-        What every bag is processed with.
-    scheduler : str or None
-        Address of an existing Dask scheduler; None starts a local cluster.
-    workers : int or None
-        Local worker processes (None: one per core; 0: here, one by one, without Dask).
-    redo : bool
-        Ignore existing records and do every bag again.
-
-    """
-
+    #: Bag folders, .mcap/.db3 files, folders searched for bags, globs or @LIST.txt.
     inputs: tuple
+    #: Output folder (force bags and records).
     out_dir: Path
+    #: The summary table (.parquet or .csv).
     table: Path
+    #: What every bag is processed with.
     settings: FleetSettings
+    #: Address of an existing Dask scheduler; None starts a local cluster.
     scheduler: str = None
+    #: Local worker processes (None: one per core; 0: here, one by one, without Dask).
     workers: int = None
+    #: Ignore existing records and do every bag again.
     redo: bool = False
 
 

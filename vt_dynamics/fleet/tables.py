@@ -50,17 +50,23 @@ def _columns(rows):
     return columns
 
 
+def _pyarrow(path, hint=''):
+    """Return pyarrow with its parquet module (the optional [parquet] extra), or TableError."""
+    try:
+        import pyarrow
+        import pyarrow.parquet  # noqa: F401 - loads pyarrow.parquet as an attribute
+    except ImportError as exc:
+        raise TableError(f"{path}: Parquet needs pyarrow: pip install 'vt_dynamics[parquet]'"
+                         + hint) from exc
+    return pyarrow
+
+
 def write_table(rows, path):
     """Write ``rows`` (list of dicts) to ``path`` (.parquet or .csv), atomically."""
     suffix = _suffix(path)
     columns = _columns(rows)
     if suffix == '.parquet':
-        try:
-            import pyarrow
-            import pyarrow.parquet
-        except ImportError as exc:
-            raise TableError(f"{path}: Parquet needs pyarrow: pip install 'vt_dynamics[parquet]'"
-                             ' (or write .csv)') from exc
+        pyarrow = _pyarrow(path, ' (or write .csv)')
         table = pyarrow.table({name: [row.get(name) for row in rows] for name in columns})
         buffer = pyarrow.BufferOutputStream()
         pyarrow.parquet.write_table(table, buffer)
@@ -91,11 +97,7 @@ def read_table(path):
     """Read a table written by :func:`write_table` back as a list of dicts."""
     suffix = _suffix(path)
     if suffix == '.parquet':
-        try:
-            import pyarrow.parquet
-        except ImportError as exc:
-            raise TableError(f'{path}: Parquet needs pyarrow: pip install '
-                             "'vt_dynamics[parquet]'") from exc
+        pyarrow = _pyarrow(path)
         return pyarrow.parquet.read_table(str(path)).to_pylist()
     with open(path, encoding='utf-8', newline='') as stream:
         return [{key: _csv_value(value) for key, value in row.items()}

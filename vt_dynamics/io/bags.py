@@ -32,7 +32,8 @@ from vt_dynamics import contract
 from vt_dynamics.contract import FORCE_TYPE, IRREGULARITY_TYPE  # noqa: F401 (re-exported)
 from vt_dynamics.files import atomic_write
 from vt_dynamics.io import mcap_batch
-from vt_dynamics.io.cdr import CdrError, decode_point_stamped_many, encode_wrench_stamped_array
+from vt_dynamics.io.cdr import (CdrError, decode_point_stamped_many, encode_point_stamped,
+                                encode_wrench_stamped_array)
 
 IRREGULARITY_TOPIC = contract.BAG_IRREGULARITY_TOPIC
 FORCE_TOPICS = contract.BAG_FORCE_TOPICS
@@ -73,12 +74,6 @@ def _check_output_path(path):
 def stamp_to_ns(stamp):
     """Convert a ``builtin_interfaces/Time`` to integer nanoseconds."""
     return contract.stamp_to_ns(stamp)
-
-
-def _ns_to_time(stamp_ns):
-    time_type = typestore().types['builtin_interfaces/msg/Time']
-    sec, nanosec = contract.ns_to_sec_nanosec(stamp_ns)
-    return time_type(sec=sec, nanosec=nanosec)
 
 
 class BagWriter:
@@ -206,7 +201,7 @@ def _as_1d(name, values, dtype, length=None):
 
 
 def write_irregularity(bag, stamps_ns, chainage_m, z_m, topic=IRREGULARITY_TOPIC,
-                       frame_id='track'):
+                       frame_id=contract.TRACK_FRAME):
     """
     Write irregularity samples as PointStamped messages (bag time = header stamp).
 
@@ -229,16 +224,10 @@ def write_irregularity(bag, stamps_ns, chainage_m, z_m, topic=IRREGULARITY_TOPIC
     stamps_ns = _as_1d('stamps_ns', stamps_ns, np.int64)
     chainage_m = _as_1d('chainage_m', chainage_m, float, len(stamps_ns))
     z_m = _as_1d('z_m', z_m, float, len(stamps_ns))
-    types = typestore().types
-    point_stamped, header, point = (types[IRREGULARITY_TYPE], types['std_msgs/msg/Header'],
-                                    types['geometry_msgs/msg/Point'])
     bag.add_topic(topic, IRREGULARITY_TYPE)
     for stamp_ns, x_m, height_m in zip(stamps_ns.tolist(), chainage_m.tolist(), z_m.tolist()):
-        message = point_stamped(
-            header=header(stamp=_ns_to_time(stamp_ns), frame_id=frame_id),
-            point=point(x=x_m, y=0.0, z=height_m))
-        bag.write_raw(topic, stamp_ns,
-                      bytes(typestore().serialize_cdr(message, IRREGULARITY_TYPE)))
+        bag.write_raw(topic, stamp_ns, encode_point_stamped(stamp_ns, x_m, 0.0, height_m,
+                                                            frame_id))
 
 
 def write_forces(bag, stamps_ns, forces_n, topics=FORCE_TOPICS):
@@ -247,13 +236,11 @@ def write_forces(bag, stamps_ns, forces_n, topics=FORCE_TOPICS):
 
     Parameters
     ----------
-    bag : BagWriter
-        Open writer.
-    stamps_ns : array_like of int
-        Header stamps [ns], shape (n,).
+    bag, stamps_ns
+        As for :func:`write_irregularity`.
     forces_n : array_like of float
         ``wrench.force.z`` per axle [N], shape (n, 4); column j goes to ``topics[j]`` with
-        ``frame_id`` ``axle_{j+1}``.
+        ``frame_id`` ``contract.AXLE_FRAMES[j]``.
     topics : sequence of str
         One topic per column.
 
@@ -266,8 +253,8 @@ def write_forces(bag, stamps_ns, forces_n, topics=FORCE_TOPICS):
     for topic in topics:
         bag.add_topic(topic, FORCE_TYPE)
     bag.write_columns(topics, stamps_ns, [
-        encode_wrench_stamped_array(stamps_ns, forces_n[:, column], f'axle_{column + 1}')
-        for column in range(len(topics))])
+        encode_wrench_stamped_array(stamps_ns, forces_n[:, column], frame)
+        for column, frame in zip(range(len(topics)), contract.AXLE_FRAMES)])
 
 
 class _Reading:

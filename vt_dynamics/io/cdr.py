@@ -1,5 +1,5 @@
 """
-Fixed-layout CDR codecs for the two high-rate message types (no ROS imports).
+The one CDR codec module: every message the project encodes or decodes (no ROS imports).
 
 Decoding a ``raw=True`` subscription's bytes at fixed offsets costs a fraction of a typed
 rclpy callback (which builds a Python message object per sample), and publishing a
@@ -15,13 +15,17 @@ incl. NUL, bytes), point (3 x float64, aligned to 8). WrenchStamped: the same he
 force and torque (6 x float64). AccelStamped has the same layout (linear and angular, 6 x
 float64): accel.linear.z sits where wrench.force.z does, so one encoder serves both:
 :func:`encode_wrench_stamped_array` writes a whole series at once (the bag writer), and
-:class:`WrenchTemplate` patches one message (the live node) in a buffer built by it.
+:class:`WrenchTemplate` patches one message (the live node) in a buffer built by it,
+:func:`encode_wrench_stamped` splits a series into one bytes object per message. The batched
+force and acceleration messages (``trajectory_msgs/JointTrajectory``) are here too. Frame ids
+are the contract's (:data:`vt_dynamics.contract.AXLE_FRAMES` and the others).
 """
 
 import struct
 
 import numpy as np
 
+from vt_dynamics import contract
 from vt_dynamics.contract import CARBODY_FRAMES, NANOSECONDS_PER_SECOND
 
 _HEADER_SIZE = 4
@@ -219,6 +223,43 @@ def encode_accel_stamped_array(stamps_ns, linear_z_mps2, frame_id):
     return encode_wrench_stamped_array(stamps_ns, linear_z_mps2, frame_id)
 
 
+def encode_wrench_stamped(stamps_ns, force_z_n, frame_id):
+    """
+    Serialise WrenchStamped messages (only force.z non-zero) to CDR, one bytes object each.
+
+    The bytes of :func:`encode_wrench_stamped_array` (the one encoder), split per message
+    for callers that take messages one at a time.
+
+    Parameters
+    ----------
+    stamps_ns : numpy.ndarray
+        Header stamps [ns], int64, shape (n,).
+    force_z_n : numpy.ndarray
+        wrench.force.z [N], shape (n,).
+    frame_id : str
+        header.frame_id.
+
+    Returns
+    -------
+    list of bytes
+        One serialised message per stamp.
+
+    """
+    buffer = encode_wrench_stamped_array(stamps_ns, force_z_n, frame_id)
+    raw, size = buffer.tobytes(), buffer.shape[1]
+    return [raw[i * size:(i + 1) * size] for i in range(buffer.shape[0])]
+
+
+def encode_accel_stamped(stamps_ns, linear_z_mps2, frame_id):
+    """
+    Serialise AccelStamped messages (only accel.linear.z non-zero) to CDR, one bytes each.
+
+    ``geometry_msgs/Accel`` (linear, angular) has the layout of ``Wrench`` (force, torque):
+    the bytes are those of :func:`encode_wrench_stamped` with linear.z in place of force.z.
+    """
+    return encode_wrench_stamped(stamps_ns, linear_z_mps2, frame_id)
+
+
 class WrenchTemplate:
     """
     A serialised ``WrenchStamped`` with a fixed ``frame_id``; stamp and force.z patched in.
@@ -268,7 +309,7 @@ def decode_accel_linear_z(data):
     return decode_wrench_force_z(data)
 
 
-def encode_point_stamped(stamp_ns, x_m, y_m, z_m, frame_id='track'):
+def encode_point_stamped(stamp_ns, x_m, y_m, z_m, frame_id=contract.TRACK_FRAME):
     """Return a serialised ``geometry_msgs/PointStamped`` (little-endian)."""
     name = frame_id.encode('utf-8') + b'\x00'
     body = bytearray(_STAMP_LE.pack(*divmod(int(stamp_ns), NANOSECONDS_PER_SECOND))
@@ -279,7 +320,7 @@ def encode_point_stamped(stamp_ns, x_m, y_m, z_m, frame_id='track'):
 
 
 #: Joint names of the batched force message, one per axle.
-BATCH_AXLE_NAMES = ('axle_1', 'axle_2', 'axle_3', 'axle_4')
+BATCH_AXLE_NAMES = contract.AXLE_FRAMES
 _UINT32 = struct.Struct('<I')
 _FOUR_DOUBLES = struct.Struct('<dddd')
 
@@ -328,7 +369,7 @@ def _encode_trajectory_batch(stamps_ns, rows, names, field, values_struct, frame
     return bytes(buffer)
 
 
-def encode_force_batch(stamps_ns, forces_n, frame_id='vehicle'):
+def encode_force_batch(stamps_ns, forces_n, frame_id=contract.VEHICLE_FRAME):
     """
     Serialise consecutive force steps of the four axles as ``trajectory_msgs/JointTrajectory``.
 
@@ -359,7 +400,8 @@ BATCH_CARBODY_NAMES = CARBODY_FRAMES
 _THREE_DOUBLES = struct.Struct('<ddd')
 
 
-def encode_acceleration_batch(stamps_ns, accelerations_mps2, frame_id='carbody'):
+def encode_acceleration_batch(stamps_ns, accelerations_mps2,
+                              frame_id=contract.CARBODY_FRAME):
     """
     Serialise consecutive acceleration steps of the carbody points as ``JointTrajectory``.
 

@@ -29,82 +29,27 @@ PROCESS_CHUNK_SAMPLES = 4096
 ENCODE_CHUNK_STEPS = 65_536
 
 
-def encode_wrench_stamped(stamps_ns, force_z_n, frame_id):
-    """
-    Serialise WrenchStamped messages (only force.z non-zero) to CDR, one bytes object each.
-
-    The bytes of :func:`vt_dynamics.io.cdr.encode_wrench_stamped_array` (the one encoder),
-    split per message for callers that take messages one at a time.
-
-    Parameters
-    ----------
-    stamps_ns : numpy.ndarray
-        Header stamps [ns], int64, shape (n,).
-    force_z_n : numpy.ndarray
-        wrench.force.z [N], shape (n,).
-    frame_id : str
-        header.frame_id.
-
-    Returns
-    -------
-    list of bytes
-        One serialised message per stamp.
-
-    """
-    buffer = encode_wrench_stamped_array(stamps_ns, force_z_n, frame_id)
-    raw, size = buffer.tobytes(), buffer.shape[1]
-    return [raw[i * size:(i + 1) * size] for i in range(buffer.shape[0])]
-
-
-def encode_accel_stamped(stamps_ns, linear_z_mps2, frame_id):
-    """
-    Serialise AccelStamped messages (only accel.linear.z non-zero) to CDR, one bytes each.
-
-    ``geometry_msgs/Accel`` (linear, angular) has the layout of ``Wrench`` (force, torque):
-    the bytes are those of :func:`encode_wrench_stamped` with linear.z in place of force.z.
-    """
-    return encode_wrench_stamped(stamps_ns, linear_z_mps2, frame_id)
-
-
 @dataclass(frozen=True)
 class EngineSettings:
-    """
-    How the streaming engine steps a recorded profile (the node's options of the same names).
+    """How the streaming engine steps a recorded profile (the node's options of the same names)."""
 
-    Attributes
-    ----------
-    rate_hz : float
-        Output (sample) rate [Hz].
-    limits : InputLimits or None
-        Plausibility limits (None: the node's defaults).
-    substeps : int
-        Model steps per output step.
-
-    """
-
+    #: Output (sample) rate [Hz].
     rate_hz: float = 1000.0
+    #: Plausibility limits (None: the node's defaults).
     limits: InputLimits = None
+    #: Model steps per output step.
     substeps: int = DEFAULT_SUBSTEPS
 
 
 @dataclass(frozen=True)
 class OutputSelection:
-    """
-    Where the offline outputs go besides the force bag.
+    """Where the offline outputs go besides the force bag."""
 
-    Attributes
-    ----------
-    csv_path : str or Path or None
-        Also write the forces as CSV here.
-    storage : str
-        Storage plugin of the force bag (``mcap`` or ``sqlite3``).
-    overwrite : bool
-        Replace existing outputs.
-
-    """
-
+    #: Also write the forces as CSV here.
     csv_path: str = None
+    #: Storage plugin of the force bag (``mcap`` or ``sqlite3``).
     storage: str = 'mcap'
+    #: Replace existing outputs.
     overwrite: bool = False
 
 

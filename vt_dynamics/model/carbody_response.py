@@ -121,10 +121,8 @@ def carbody_acceleration_frf(params, speed_mps, frequency_hz, points=CARBODY_POI
 
     Parameters
     ----------
-    params : VehicleTrackParameters
-        The vehicle-track parameters.
-    speed_mps : float
-        Vehicle speed V [m/s], > 0.
+    params, speed_mps : VehicleTrackParameters, float
+        The vehicle-track parameters and the vehicle speed V [m/s], > 0.
     frequency_hz : array_like
         Frequencies f [Hz], shape (n_freq,).
     points : sequence of str or float
@@ -213,14 +211,8 @@ def carbody_acceleration_rms(params, speed_mps, track='low',
 
     Parameters
     ----------
-    params : VehicleTrackParameters
-        The vehicle-track parameters.
-    speed_mps : float
-        Vehicle speed V [m/s].
-    track : str or float
-        ORE level preset ('low', 'high') or A [m rad].
-    wavelength_band_m : (float, float)
-        Irregularity wavelengths included [m].
+    params, speed_mps, track, wavelength_band_m
+        As for :func:`.frequency.sigma_q`.
     points : sequence of str or float
         See :func:`carbody_point_offsets_m`.
     n_points : int

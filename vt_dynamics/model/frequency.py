@@ -344,19 +344,11 @@ class BestDamping:
 
 @dataclass(frozen=True)
 class DampingSearch:
-    """
-    The search of :func:`best_primary_damping`.
+    """The search of :func:`best_primary_damping`."""
 
-    Attributes
-    ----------
-    bounds : (float, float)
-        Search interval of zeta_b.
-    tolerance : float
-        Absolute tolerance of the minimiser in zeta_b.
-
-    """
-
+    #: Search interval of zeta_b.
     bounds: tuple = DEFAULT_DAMPING_BOUNDS
+    #: Absolute tolerance of the minimiser in zeta_b.
     tolerance: float = 1e-4
 
 

@@ -26,6 +26,7 @@ import math
 
 import numpy as np
 
+from vt_dynamics.checks import require_positive
 from vt_dynamics.files import atomic_output
 from vt_dynamics.model.ore import DEFAULT_WAVELENGTH_BAND_M
 from vt_dynamics.model.ore import ore_band_variance
@@ -44,13 +45,6 @@ _HORNER_MIN_POINTS = 64
 
 class ProfileError(ValueError):
     """A profile file or profile argument that cannot be used."""
-
-
-def _require_positive_finite(name, value, unit):
-    number = float(value)
-    if not math.isfinite(number) or number <= 0.0:
-        raise ValueError(f'{name} = {value!r} must be a positive finite number [{unit}]')
-    return number
 
 
 @dataclass(frozen=True)
@@ -164,8 +158,8 @@ class OreProfile:
             (chainage_m, z_m), each shape (n_samples,), n_samples = ceil(length_m / spacing_m).
 
         """
-        spacing = _require_positive_finite('spacing_m', spacing_m, 'm')
-        length = _require_positive_finite('length_m', length_m, 'm')
+        spacing = require_positive('spacing_m', spacing_m, 'm')
+        length = require_positive('length_m', length_m, 'm')
         start = float(start_m)
         if not math.isfinite(start):
             raise ProfileError(f'start_m = {start_m!r} must be finite [m]')
@@ -247,8 +241,8 @@ def synthesise_ore_profile(length_m, track='low', wavelength_band_m=DEFAULT_WAVE
         For a bad length, period, band or track level, or a band with no component.
 
     """
-    length = _require_positive_finite('length_m', length_m, 'm')
-    period = length if period_m is None else _require_positive_finite('period_m', period_m, 'm')
+    length = require_positive('length_m', length_m, 'm')
+    period = length if period_m is None else require_positive('period_m', period_m, 'm')
     if period < length:
         raise ProfileError(f'period_m = {period_m!r} must be >= length_m = {length_m!r} [m]')
     lam_min, lam_max = (float(v) for v in wavelength_band_m)
@@ -307,7 +301,7 @@ def cosine_dip(chainage_m, centre_m, length_m, depth_m):
     centre = float(centre_m)
     if not math.isfinite(centre):
         raise ProfileError(f'centre_m = {centre_m!r} must be finite [m]')
-    length = _require_positive_finite('length_m', length_m, 'm')
+    length = require_positive('length_m', length_m, 'm')
     depth = float(depth_m)
     if not math.isfinite(depth) or depth < 0.0:
         raise ProfileError(f'depth_m = {depth_m!r} must be a finite number >= 0 [m]')

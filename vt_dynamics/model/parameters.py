@@ -28,6 +28,21 @@ class ParameterError(ValueError):
     """A parameter value or parameter file is invalid; the message names field, value, range."""
 
 
+def read_yaml(path, error, what):
+    """
+    Return the document of a YAML file; an unreadable or invalid one raises ``error``.
+
+    ``what`` names the file in the message (``cannot read parameter file PATH: ...``).
+    """
+    try:
+        with open(path, encoding='utf-8') as stream:
+            return yaml.safe_load(stream)
+    except OSError as exc:
+        raise error(f'cannot read {what} {path}: {exc.strerror}') from None
+    except yaml.YAMLError as exc:
+        raise error(f'{path}: not valid YAML ({exc})'.replace('\n', ' ')) from None
+
+
 @dataclass(frozen=True)
 class _Range:
     """The valid values of a parameter: (minimum, maximum], or [minimum, maximum]."""
@@ -290,13 +305,7 @@ class VehicleTrackParameters:
         not vehicle-track parameters are then ignored, because such a file also carries the
         node's own options.
         """
-        try:
-            with open(path, encoding='utf-8') as stream:
-                document = yaml.safe_load(stream)
-        except OSError as exc:
-            raise ParameterError(f'cannot read parameter file {path}: {exc.strerror}') from None
-        except yaml.YAMLError as exc:
-            raise ParameterError(f'{path}: not valid YAML ({exc})'.replace('\n', ' ')) from None
+        document = read_yaml(path, ParameterError, 'parameter file')
         if document is None:
             document = {}
         if isinstance(document, dict) and 'vehicle_track' in document:

@@ -19,35 +19,27 @@ from vt_dynamics.model.irregularity import (cosine_dip, read_profile_csv, SpeedS
 
 @dataclass(frozen=True)
 class ProfileSpec:
-    """
-    The profile the source publishes: the source node's profile parameters, same names.
+    """The profile the source publishes: the source node's profile parameters, same names."""
 
-    Attributes
-    ----------
-    track : str
-        ORE level of the synthetic profile, ``'low'`` or ``'high'``.
-    wavelength_min_m, wavelength_max_m : float
-        Wavelength band of the synthetic profile [m].
-    seed : int
-        Random seed of the synthetic profile (>= 0).
-    spacing_m, length_m : float
-        Sample spacing and length of the synthetic profile [m].
-    csv_path : str
-        Read the profile from this CSV instead (empty: synthesise it).
-    defect_chainage_m, defect_length_m, defect_depth_m : float
-        A cosine dip added at this chainage, of this length and depth [m] (depth 0: none).
-
-    """
-
+    #: ORE level of the synthetic profile, ``'low'`` or ``'high'``.
     track: str = 'low'
+    #: Shortest wavelength of the synthetic profile [m].
     wavelength_min_m: float = 3.0
+    #: Longest wavelength of the synthetic profile [m].
     wavelength_max_m: float = 100.0
+    #: Random seed of the synthetic profile (>= 0).
     seed: int = 0
+    #: Sample spacing of the synthetic profile [m].
     spacing_m: float = 0.25
+    #: Length of the synthetic profile [m].
     length_m: float = 20000.0
+    #: Read the profile from this CSV instead (empty: synthesise it).
     csv_path: str = ''
+    #: Chainage of a cosine dip added to the profile [m].
     defect_chainage_m: float = 0.0
+    #: Length of the dip [m].
     defect_length_m: float = 1.0
+    #: Depth of the dip [m] (0: none).
     defect_depth_m: float = 0.0
 
 

@@ -28,42 +28,27 @@ from vt_dynamics.ros.streams import StreamReader
 
 #: Topics recorded by default (each also with anything under it).
 CONTRACT_TOPICS = contract.RECORDED_TOPICS
-#: Flushing twice a second keeps what a SIGKILL loses below one second.
-FLUSH_PERIOD_S = 0.5
-DISCOVERY_PERIOD_S = 0.25
 
 
 @dataclass(frozen=True)
 class RecordSettings:
-    """
-    What to record and how.
+    """What to record and how."""
 
-    Attributes
-    ----------
-    out : str or Path
-        Output bag folder; an existing one is replaced only with ``overwrite``.
-    topics : tuple of str or None
-        Topic patterns (None: :data:`CONTRACT_TOPICS`).
-    storage : str
-        Storage plugin (``mcap`` or ``sqlite3``).
-    duration_s : float or None
-        Stop after this long [s] (None: until interrupted).
-    discovery_timeout_s : float
-        Warn about requested topics not seen after this long [s].
-    overwrite : bool
-        Replace an existing output.
-    history, depth : str, int
-        Subscription history (``keep_last`` or ``keep_all``) and keep-last depth.
-
-    """
-
+    #: Output bag folder; an existing one is replaced only with ``overwrite``.
     out: str
+    #: Topic patterns (None: :data:`CONTRACT_TOPICS`).
     topics: tuple = None
+    #: Storage plugin (``mcap`` or ``sqlite3``).
     storage: str = 'mcap'
+    #: Stop after this long [s] (None: until interrupted).
     duration_s: float = None
+    #: Warn about requested topics not seen after this long [s].
     discovery_timeout_s: float = 10.0
+    #: Replace an existing output.
     overwrite: bool = False
+    #: Subscription history, ``keep_last`` or ``keep_all``.
     history: str = 'keep_last'
+    #: Keep-last depth of the subscriptions.
     depth: int = 1000
 
 
@@ -207,6 +192,11 @@ def _replace_output(out):
         shutil.rmtree(out)
     else:
         out.unlink()
+
+
+#: Flushing twice a second keeps what a SIGKILL loses below one second.
+FLUSH_PERIOD_S = 0.5
+DISCOVERY_PERIOD_S = 0.25
 
 
 def _record_until_stopped(settings, recorder, writer):

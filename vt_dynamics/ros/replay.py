@@ -28,44 +28,29 @@ ACK_TIMEOUT_S = 5.0
 
 @dataclass(frozen=True)
 class ReplaySettings:
-    """
-    What to replay and how.
+    """What to replay and how."""
 
-    Attributes
-    ----------
-    bag : str
-        Bag folder or bare .mcap / .db3 file.
-    topics : tuple of str or None
-        Topics to replay (None: all of the bag's).
-    rate : float
-        Playback speed factor (> 0; an upper bound with ``flow_control``).
-    clock : bool
-        Publish ``/clock`` at the bag time, with every message and at >= 100 Hz between.
-    start_s : float
-        Bag time skipped at the start [s].
-    loop : bool
-        Repeat until interrupted.
-    reliability, depth : str, int
-        Publisher reliability (``reliable`` or ``best_effort``) and history depth.
-    flow_control : bool
-        Keep-all reliable publishers that wait for the slowest keep-all subscriber.
-    wait_subscribers : int
-        Before starting, wait until every topic has this many subscribers (0: no wait).
-    wait_timeout_s : float
-        Longest wait for the subscribers [s]; then start anyway with a warning.
-
-    """
-
+    #: Bag folder or bare .mcap / .db3 file.
     bag: str
+    #: Topics to replay (None: all of the bag's).
     topics: tuple = None
+    #: Playback speed factor (> 0; an upper bound with ``flow_control``).
     rate: float = 1.0
+    #: Publish ``/clock`` at the bag time, with every message and at >= 100 Hz between.
     clock: bool = False
+    #: Bag time skipped at the start [s].
     start_s: float = 0.0
+    #: Repeat until interrupted.
     loop: bool = False
+    #: Publisher reliability, ``reliable`` or ``best_effort``.
     reliability: str = 'reliable'
+    #: Publisher history depth.
     depth: int = 1000
+    #: Keep-all reliable publishers that wait for the slowest keep-all subscriber.
     flow_control: bool = False
+    #: Before starting, wait until every topic has this many subscribers (0: no wait).
     wait_subscribers: int = 0
+    #: Longest wait for the subscribers [s]; then start anyway with a warning.
     wait_timeout_s: float = 10.0
 
 

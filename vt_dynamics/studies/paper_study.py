@@ -178,44 +178,28 @@ def curve_crossings(params_a, params_b, speed_mps, axle=STUDIED_AXLE, track='low
 
 @dataclass(frozen=True)
 class StudyPlan:
-    """
-    What :func:`run_study` computes (the defaults are the paper's Section 4).
+    """What :func:`run_study` computes (the defaults are the paper's Section 4)."""
 
-    Attributes
-    ----------
-    params : VehicleTrackParameters or None
-        Reference parameter set (None: Table 1).
-    track : str or float
-        ORE level preset or A [m rad].
-    n_points : int
-        Integration points of each sigma_Q.
-    damping_ratios : array_like
-        The zeta_b grid of the curves, shape (n_ratios,).
-    speeds_kmh : sequence of float
-        Speeds of Fig. 2 [km/h].
-    variations : sequence of Variation
-        Figs. 3-6 (varied at :data:`REFERENCE_SPEED_KMH`).
-    tolerance : float
-        Absolute tolerance of the best-damping minimiser in zeta_b.
-    fig2_best_axles : sequence of int
-        Axles whose best damping is searched on each Fig. 2 curve.
-    crossing_scan : int
-        Scan points that bracket the Fig. 5 crossings before refinement.
-    p2 : bool
-        Also run the P2 case (a dipped joint through the engine and a Radau reference, about
-        10 s; :mod:`.p2_report`).
-
-    """
-
+    #: Reference parameter set (None: Table 1).
     params: VehicleTrackParameters = None
+    #: ORE level preset or A [m rad].
     track: object = 'low'
+    #: Integration points of each sigma_Q.
     n_points: int = DEFAULT_FREQUENCY_POINTS
+    #: The zeta_b grid of the curves, shape (n_ratios,).
     damping_ratios: object = field(default_factory=lambda: PAPER_DAMPING_GRID)
+    #: Speeds of Fig. 2 [km/h].
     speeds_kmh: tuple = FIG2_SPEEDS_KMH
+    #: Figs. 3-6 (varied at :data:`REFERENCE_SPEED_KMH`).
     variations: tuple = PAPER_VARIATIONS
+    #: Absolute tolerance of the best-damping minimiser in zeta_b.
     tolerance: float = 1e-4
+    #: Axles whose best damping is searched on each Fig. 2 curve.
     fig2_best_axles: tuple = (1, 2, 3, 4)
+    #: Scan points that bracket the Fig. 5 crossings before refinement.
     crossing_scan: int = 30
+    #: Also run the P2 case (a dipped joint through the engine and a Radau reference, about 10 s;
+    #: :mod:`.p2_report`).
     p2: bool = True
 
     def reference_params(self):

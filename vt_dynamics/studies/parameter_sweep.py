@@ -25,8 +25,7 @@ from vt_dynamics.model.frequency import (best_primary_damping, DampingSearch,
                                          sigma_q_sweep)
 from vt_dynamics.model.ore import track_level
 from vt_dynamics.model.parameters import (DAMPING_RATIO_KEYS, field_metadata, field_names,
-                                          ParameterError, VehicleTrackParameters)
-import yaml
+                                          ParameterError, read_yaml, VehicleTrackParameters)
 
 #: Axes that are not fields: the paper's full wheelbases [m] (twice the semi-wheelbase field).
 WHEELBASE_AXES = {'bogie_wheelbase_m': 'bogie_semi_wheelbase_m',
@@ -449,13 +448,7 @@ def load_sweep_spec(path, params=None, n_points=None):
     ``params`` (a parameter file, relative to the sweep file) sets the base parameter set; the
     argument ``params`` replaces it, ``n_points`` the file's ``n_points``.
     """
-    try:
-        with open(path, encoding='utf-8') as stream:
-            document = yaml.safe_load(stream)
-    except OSError as exc:
-        raise SweepError(f'cannot read sweep file {path}: {exc.strerror}') from None
-    except yaml.YAMLError as exc:
-        raise SweepError(f'{path}: not valid YAML ({exc})'.replace('\n', ' ')) from None
+    document = read_yaml(path, SweepError, 'sweep file')
     if not isinstance(document, dict):
         raise SweepError(f'{path}: a sweep file must be a mapping (see config/sweeps/)')
     unknown = sorted(set(document) - set(FILE_KEYS))
