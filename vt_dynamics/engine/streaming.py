@@ -29,7 +29,8 @@ One path for every caller: :meth:`StreamingEngine.push_sample` (the live node's 
 sample) and :meth:`StreamingEngine.push` (arrays: bags, studies) run the same code and give the
 same bits however the samples are grouped. The profile is evaluated with elementwise
 arithmetic only (no BLAS, no ``pow``), so each value is the same alone or in an array; the
-model's block grid is fixed by the segment, not by the calls (:class:`.DiscreteForceModel`).
+model's block grid is fixed by the segment, not by the calls
+(:class:`~vt_dynamics.engine.force_model.DiscreteForceModel`).
 ``test_engine`` holds this for any grouping, and ``test_forces_fixture`` holds both to a stored
 fixture. Parts: :mod:`.force_model`, :mod:`.profile_window`, :mod:`.input_checks`,
 :mod:`.engine_types`.
