@@ -48,7 +48,7 @@ def register(subparsers):
     _add_params_argument(study)
     study.add_argument('--quick', action='store_true',
                        help='coarse run for smoke tests: 10 damping values, fewer points')
-    study.add_argument('--validation', default=None, metavar='PATH',
+    study.add_argument('--validation', metavar='PATH',
                        help='also write the validation report (conventions, paper vs this '
                             'project, trends) to PATH, e.g. doc/validation.md')
     study.set_defaults(func=run_study_command)
@@ -68,7 +68,7 @@ def register(subparsers):
     _add_params_argument(sigma)
     sigma.add_argument('--best-damping', action='store_true',
                        help='also search the primary damping ratio minimising sigma_Q')
-    sigma.add_argument('--axle', default=None, metavar='N|worst',
+    sigma.add_argument('--axle', metavar='N|worst',
                        help='axle (1-4) whose sigma_Q the best damping minimises, or "worst" '
                             'for the largest of the four (default 4; needs --best-damping)')
     sigma.add_argument('--json', action='store_true', help='print JSON instead of a table')
