@@ -35,6 +35,7 @@ NODES = {
     'vt_dynamics.nodes.dynamics_node': 'DynamicsNode',
     'vt_dynamics.nodes.irregularity_source': 'IrregularitySource',
     'vt_dynamics.nodes.force_monitor': 'ForceMonitor',
+    'vt_dynamics.nodes.track_estimator': 'TrackEstimatorNode',
 }
 #: Services every rclpy node has; the pages name them once instead of listing them.
 STANDARD_SERVICE_TYPES = ('rcl_interfaces/srv/', 'type_description_interfaces/srv/')
@@ -97,6 +98,9 @@ def topic_constants():
         if not name.endswith(('_TOPIC', '_TOPICS')):
             continue
         topics = value if isinstance(value, tuple) else (value,)
+        if value == contract.STATE_TOPIC:  # private (~/): one topic per node name
+            topics = tuple(contract.state_topic(node) for node in (
+                contract.DYNAMICS_NODE_NAME, contract.MONITOR_NODE_NAME))
         found.append((name, tuple(contract.absolute(topic) for topic in topics)))
     return found
 

@@ -58,6 +58,24 @@ ACCELERATION_BATCH_TOPIC = 'carbody/acceleration/batch'
 #: The force monitor's ride comfort per point, measured over its window and predicted
 #: (``std_msgs/Float64MultiArray``, labelled: a_wz [m/s^2] and Sperling's Wz [-]).
 COMFORT_TOPIC = 'carbody/comfort'
+#: The vehicle speed the dynamics node implies from its input's stamps and chainages
+#: (``geometry_msgs/TwistStamped`` in :data:`VEHICLE_FRAME`, twist.linear.x [m/s] forward along
+#: the track), sent with every status period and latched (transient local, depth 1): what the
+#: force monitor predicts with.
+SPEED_TOPIC = 'vehicle/speed'
+#: A node's state and counters as numbers, in the node's private namespace (``~/state``:
+#: ``/<namespace>/<node>/state``; ``std_msgs/Float64MultiArray``, one row, ``layout.dim[0].label``
+#: the field names joined by :data:`STATE_LABEL_SEPARATOR`), sent with every status period and
+#: latched: what programs (the test kit, the demo, ``apply-advice``, the benchmarks) read. The
+#: dynamics node's fields are its input-stream status keys (``accepted``, ``published_steps``,
+#: ...), the force monitor's ``<status>/<key>`` (``stream/received``, ``axle_4/...``).
+#: ``/diagnostics`` says the same in words, for people and aggregators.
+STATE_TOPIC = '~/state'
+#: The default node names (each may be renamed with ``__node:=``).
+DYNAMICS_NODE_NAME = 'dynamics_node'
+MONITOR_NODE_NAME = 'force_monitor'
+#: Joins the field names of a state message's label.
+STATE_LABEL_SEPARATOR = '|'
 #: ROS diagnostics (root namespace by convention).
 DIAGNOSTICS_TOPIC = '/diagnostics'
 #: Parameter changes of every node (root namespace by ROS convention).
@@ -81,6 +99,36 @@ def absolute(topic, namespace='/'):
         return topic
     return namespace.rstrip('/') + '/' + topic
 
+
+# --- The track estimator (issue 24) -------------------------------------------------------
+#: The accelerometers the estimator knows, front to rear: axle boxes, bogie frames (centre),
+#: carbody points; also their frame ids. The order is the estimator's measurement vector.
+SENSOR_NAMES = (tuple(f'axle_box_{axle}' for axle in AXLES) + ('bogie_1', 'bogie_2')
+                + ('carbody_front_pivot', 'carbody_centre', 'carbody_rear_pivot'))
+#: Measured vertical acceleration per sensor (``geometry_msgs/AccelStamped``, accel.linear.z
+#: [m/s^2], positive up, gravity removed; header.frame_id = the sensor's name).
+SENSOR_TOPICS = tuple(f'sensors/acceleration/{name}' for name in SENSOR_NAMES)
+#: How documentation names any one of them.
+SENSOR_TOPIC_FAMILY = 'sensors/acceleration/<sensor>'
+#: Vehicle speed (``geometry_msgs/TwistStamped``, twist.linear.x [m/s], forward).
+SPEED_TOPIC = 'vehicle/speed'
+SPEED_TYPE = 'geometry_msgs/msg/TwistStamped'
+#: The estimator's outputs live under this namespace, mirroring the dynamics node's topics.
+ESTIMATE_PREFIX = 'estimate/'
+#: Filtered irregularity under each axle (PointStamped as ``track/irregularity``: point.x =
+#: the axle's chainage [m], point.z = irregularity [m, up]) and its standard deviation
+#: (point.z [m]).
+ESTIMATE_AXLE_IRREGULARITY_TOPICS = tuple(
+    f'{ESTIMATE_PREFIX}{IRREGULARITY_TOPIC}/axle_{axle}' for axle in AXLES)
+ESTIMATE_AXLE_IRREGULARITY_STD_TOPICS = tuple(
+    f'{topic}/std' for topic in ESTIMATE_AXLE_IRREGULARITY_TOPICS)
+#: The smoothed profile (fixed lag): one PointStamped per profile node, as the
+#: ``track/irregularity`` input of a dynamics node; and its standard deviation.
+ESTIMATE_IRREGULARITY_TOPIC = ESTIMATE_PREFIX + IRREGULARITY_TOPIC
+ESTIMATE_IRREGULARITY_STD_TOPIC = ESTIMATE_IRREGULARITY_TOPIC + '/std'
+#: Estimated Delta Q per axle (WrenchStamped as ``wheel_force/axle_N``) and its std.
+ESTIMATE_FORCE_TOPICS = tuple(ESTIMATE_PREFIX + topic for topic in FORCE_TOPICS)
+ESTIMATE_FORCE_STD_TOPICS = tuple(f'{topic}/std' for topic in ESTIMATE_FORCE_TOPICS)
 
 #: The topics as bags recorded in the root namespace hold them.
 BAG_IRREGULARITY_TOPIC = absolute(IRREGULARITY_TOPIC)
@@ -107,6 +155,8 @@ ACCELERATION_TYPE = 'geometry_msgs/msg/AccelStamped'
 ACCELERATION_BATCH_TYPE = 'trajectory_msgs/msg/JointTrajectory'
 COMFORT_TYPE = 'std_msgs/msg/Float64MultiArray'
 DIAGNOSTICS_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
+SPEED_TYPE = 'geometry_msgs/msg/TwistStamped'
+STATE_TYPE = 'std_msgs/msg/Float64MultiArray'
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
 
 #: Every topic of one vehicle (relative names) with its type: what a viewer shows.
@@ -119,7 +169,9 @@ VEHICLE_TOPICS = (
     + tuple((topic, PSD_BAND_TYPE) for topic in PSD_BAND_TOPICS + PREDICTED_PSD_BAND_TOPICS)
     + tuple((topic, ACCELERATION_TYPE) for topic in ACCELERATION_TOPICS)
     + ((ACCELERATION_BATCH_TOPIC, ACCELERATION_BATCH_TYPE), (COMFORT_TOPIC, COMFORT_TYPE))
-    + ((TRACK_QUALITY_TOPIC, TRACK_QUALITY_TYPE), (DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE)))
+    + ((TRACK_QUALITY_TOPIC, TRACK_QUALITY_TYPE), (SPEED_TOPIC, SPEED_TYPE))
+    + tuple((f'{name}/state', STATE_TYPE) for name in (DYNAMICS_NODE_NAME, MONITOR_NODE_NAME))
+    + ((DIAGNOSTICS_TOPIC, DIAGNOSTICS_TYPE),))
 
 # --- Frame ids ----------------------------------------------------------------------------
 #: Frame of the irregularity samples (x along the track).
@@ -155,6 +207,18 @@ def ns_to_sec_nanosec(stamp_ns):
 OK, WARN, ERROR, STALE = 0, 1, 2, 3
 #: Suffix of the dynamics node's status name (``<node name>: input stream``).
 NODE_STATUS_SUFFIX = ': input stream'
+
+
+def state_topic(node_name, namespace='/'):
+    """
+    Return the fully qualified state topic (:data:`STATE_TOPIC`) of a node.
+
+    >>> state_topic('dynamics_node')
+    '/dynamics_node/state'
+    >>> state_topic('force_monitor', '/train_a')
+    '/train_a/force_monitor/state'
+    """
+    return absolute(f'{node_name}/{STATE_TOPIC[2:]}', namespace)
 
 
 def status_prefix(namespace, node_name):

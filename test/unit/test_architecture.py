@@ -5,7 +5,8 @@ The architecture's rules, checked on the source: the import graph by folder and 
   of ``doc/architecture.md``): the physics (``model``) knows nothing of the engine, the engine
   nothing of bags or ROS, the nodes use the runtime (``ros``), and only ``cli`` and the test
   kit (``testing``) sit on top; nothing in the product imports the test kit.
-- ``model``, ``engine``, ``analysis``, ``studies``, ``io``, ``fleet`` and ``contract`` import
+- ``model``, ``engine``, ``estimation``, ``analysis``, ``studies``, ``io``, ``fleet`` and
+  ``contract`` import
   nothing of ROS, checked on the source and by importing them in a fresh interpreter.
 - Topic names and the nanosecond constant are written only in ``vt_dynamics/contract.py``.
 - Module names are distinct across folders (no two ``sweep.py``).
@@ -32,15 +33,18 @@ MAY_IMPORT = {
     'model': _BASE,
     'engine': _BASE | {'model'},
     'analysis': _BASE | {'model'},
+    'estimation': _BASE | {'model', 'engine', 'analysis'},
     'studies': _BASE | {'model', 'engine', 'analysis'},
-    'io': _BASE | {'model', 'engine', 'analysis'},
-    'fleet': _BASE | {'model', 'engine', 'analysis', 'studies', 'io'},
+    'io': _BASE | {'model', 'engine', 'analysis', 'estimation'},
+    'fleet': _BASE | {'model', 'engine', 'analysis', 'estimation', 'studies', 'io'},
     'ros': _BASE | {'model', 'engine', 'analysis', 'io'},
-    'nodes': _BASE | {'model', 'engine', 'analysis', 'io', 'ros'},
-    'cli': _BASE | {'model', 'engine', 'analysis', 'studies', 'io', 'fleet', 'ros', 'nodes'},
-    'testing': _BASE | {'model', 'engine', 'analysis', 'studies', 'io', 'ros', 'nodes'},
+    'nodes': _BASE | {'model', 'engine', 'analysis', 'estimation', 'io', 'ros'},
+    'cli': _BASE | {'model', 'engine', 'analysis', 'estimation', 'studies', 'io', 'fleet', 'ros',
+                    'nodes'},
+    'testing': _BASE | {'model', 'engine', 'analysis', 'estimation', 'studies', 'io', 'ros',
+                        'nodes'},
 }
-ROS_FREE_LAYERS = ('model', 'engine', 'analysis', 'studies', 'io', 'fleet')
+ROS_FREE_LAYERS = ('model', 'engine', 'estimation', 'analysis', 'studies', 'io', 'fleet')
 #: Top-level modules that are ROS (or need it), and the package's own ROS layers.
 ROS_MODULES = ('rclpy', 'rcl_interfaces', 'builtin_interfaces', 'std_msgs', 'geometry_msgs',
                'diagnostic_msgs', 'trajectory_msgs', 'std_srvs', 'rosgraph_msgs', 'rosidl',

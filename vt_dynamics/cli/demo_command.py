@@ -26,6 +26,7 @@ import time
 import numpy as np
 
 from vt_dynamics import contract
+from vt_dynamics.analysis.measure import state_group, state_values
 from vt_dynamics.analysis.run_report import atomic_write_bytes, write_force_report
 from vt_dynamics.cli.main import CliError
 from vt_dynamics.ros.background import InProcessNode, reliable_qos
@@ -59,6 +60,12 @@ def register(subparsers):
                         help="after S simulated seconds, set the monitor's advised primary "
                              'damping on the running node (vt-dynamics apply-advice) and '
                              'watch the prediction and the RMS follow')
+    parser.add_argument('--lossless', action='store_true',
+                        help='the lossless chain: every data stream KEEP_ALL and reliable '
+                             '(config/lossless.yaml for every node)')
+    parser.add_argument('--estimate', action='store_true',
+                        help='instead: simulated sensor accelerations (noise, bias) replayed '
+                             'live into track_estimator; report of estimate vs truth')
     parser.add_argument('--view', action='store_true',
                         help='also serve the topics to the Foxglove app (ws://127.0.0.1:PORT, '
                              'the [viewer] extra; see vt-dynamics view)')
@@ -101,11 +108,13 @@ class DemoListener(InProcessNode):
         self.last_receive_ns = None
         self.rms = {}
         self.statuses = {}
+        self.monitor_state = {}
         super().__init__(domain_id, 'vt_demo', executor='events', localhost=False)
 
     def create_entities(self, node):
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import WrenchStamped
+        from std_msgs.msg import Float64MultiArray
         self._force_subscriptions = [
             node.create_subscription(WrenchStamped, topic, self._force_callback(index),
                                      reliable_qos(10000))
@@ -113,8 +122,13 @@ class DemoListener(InProcessNode):
         for index, topic in enumerate(contract.RMS_TOPICS):
             node.create_subscription(WrenchStamped, contract.absolute(topic),
                                      self._rms_callback(index + 1), 10)
+        # The table shows the statuses in words (diagnostics are for people); what the run
+        # waits on is on the monitor's typed state topic.
         node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS_TOPIC,
                                  self._on_diagnostics, 50)
+        node.create_subscription(Float64MultiArray,
+                                 contract.state_topic(contract.MONITOR_NODE_NAME),
+                                 self._on_monitor_state, reliable_qos(1))
 
     def _force_callback(self, index):
         records = self.forces[index]
@@ -139,6 +153,9 @@ class DemoListener(InProcessNode):
                                           else int(status.level), status.message,
                                           {pair.key: pair.value for pair in status.values})
 
+    def _on_monitor_state(self, message):
+        self.monitor_state = state_values(message)
+
     def connected(self):
         """
         Tell whether the listener and the monitor have matched every force topic's writer.
@@ -150,9 +167,9 @@ class DemoListener(InProcessNode):
         if not all(subscription.get_publisher_count() >= 1
                    for subscription in self._force_subscriptions):
             return False
-        stream = self.status('stream')
-        return stream is not None and stream[2].get(contract.MATCHED_TOPICS, '0') != '0' \
-            and stream[2].get(contract.MATCHED_TOPICS) == stream[2].get(contract.SUBSCRIBED_TOPICS)
+        stream = state_group(self.monitor_state, 'stream')
+        return stream.get(contract.MATCHED_TOPICS, 0) > 0 \
+            and stream.get(contract.MATCHED_TOPICS) == stream.get(contract.SUBSCRIBED_TOPICS)
 
     def status(self, suffix):
         """Return (level, message, values) of the latest status named ``'*: suffix'``, or None."""
@@ -246,22 +263,31 @@ def run_demo(args):
         import foxglove  # noqa: F401 - a missing [viewer] extra stops before any process
     domain_id, origin = _domain_id()
     from vt_dynamics.ros.domain import isolated_ros_env, use_localhost_discovery
+    from vt_dynamics.ros.launch_plan import config_file, LOSSLESS_PARAMS
     from vt_dynamics.ros.processes import NodeProcess
     use_localhost_discovery()
     env = isolated_ros_env(domain_id)
     print(f'ROS_DOMAIN_ID={domain_id} ({origin}), ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: '
           'watch from another terminal with the same settings', flush=True)
 
+    if args.estimate:
+        from vt_dynamics.cli.estimate_demo import run_estimate_demo
+        return run_estimate_demo(args, duration_s, speed_kmh, time_scale, env)
     speed_mps = speed_kmh / 3.6
 
     def log(name):
         return os.path.join(out_dir, 'logs', f'{name}.log')
     # The speed is known here, so the monitor's prediction starts with the monitor instead
     # of waiting for the dynamics node's diagnostics.
+    # --lossless: the one parameters file of the lossless chain, for every node.
+    params_file = config_file(LOSSLESS_PARAMS) if args.lossless else None
     monitor = NodeProcess('force_monitor', env=env, log_path=log('force_monitor'),
+                          params_file=params_file,
                           params={'track': args.track, 'speed_mps': speed_mps})
-    dynamics = NodeProcess('dynamics_node', env=env, log_path=log('dynamics_node'))
+    dynamics = NodeProcess('dynamics_node', env=env, log_path=log('dynamics_node'),
+                           params_file=params_file)
     source = NodeProcess('irregularity_source', env=env, log_path=log('irregularity_source'),
+                         params_file=params_file,
                          params={'track': args.track, 'speed_mps': speed_mps,
                                  'time_scale': time_scale, 'wait_for_subscribers': 1,
                                  'length_m': speed_mps * (duration_s + 10.0) + 50.0})

@@ -25,6 +25,7 @@ SUBCOMMAND_MODULES = (
     'vt_dynamics.cli.sweep_command',
     'vt_dynamics.cli.bag_commands',
     'vt_dynamics.cli.offline_commands',
+    'vt_dynamics.cli.estimate',
     'vt_dynamics.cli.demo_command',
     'vt_dynamics.cli.advice',
     'vt_dynamics.cli.comfort_command',

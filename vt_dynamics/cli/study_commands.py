@@ -126,7 +126,7 @@ def run_study_command(args):
         plan = StudyPlan(params, track, n_points, QUICK_DAMPING_GRID, tolerance=QUICK_TOLERANCE,
                          fig2_best_axles=(STUDIED_AXLE,), crossing_scan=12)
     else:
-        plan = StudyPlan(params, track, n_points, PAPER_DAMPING_GRID)
+        plan = StudyPlan(params, track, n_points, PAPER_DAMPING_GRID, hertz=True)
     result = run_study(plan, progress)
     paths = write_study(result, out_dir, progress)
     print(f'wrote {len(paths)} files to {out_dir}:')

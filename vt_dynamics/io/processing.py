@@ -39,6 +39,8 @@ class EngineSettings:
     limits: InputLimits = None
     #: Model steps per output step.
     substeps: int = DEFAULT_SUBSTEPS
+    #: The contact law, ``'linear'`` or ``'hertz'`` (the node's ``contact``).
+    contact: str = 'linear'
 
 
 @dataclass(frozen=True)
@@ -81,7 +83,7 @@ def compute_outputs(stamps_ns, chainage_m, z_up_m, params, settings=None, progre
     params : VehicleTrackParameters
         The vehicle-track parameters.
     settings : EngineSettings, optional
-        Output rate, plausibility limits and substeps (default: the node's defaults).
+        Output rate, plausibility limits, substeps and contact law (default: the node's).
     progress : callable, optional
         Called with (samples done, samples total).
     events : list, optional
@@ -104,7 +106,8 @@ def compute_outputs(stamps_ns, chainage_m, z_up_m, params, settings=None, progre
     settings = settings if settings is not None else EngineSettings()
     engine = StreamingEngine(params, rate_hz=settings.rate_hz,
                              limits=settings.limits if settings.limits is not None
-                             else InputLimits(), substeps=settings.substeps)
+                             else InputLimits(), substeps=settings.substeps,
+                             contact=settings.contact)
     out_stamps, out_forces, out_accelerations = [], [], []
     total = len(stamps_ns)
     started = time.perf_counter()

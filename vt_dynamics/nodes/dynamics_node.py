@@ -18,6 +18,7 @@ engine's other outputs, positive up per REP 103) go out the same way on
 each only while a reader is matched.
 """
 
+import copy
 import math
 import sys
 import time
@@ -31,8 +32,10 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from vt_dynamics import contract
+from vt_dynamics.analysis.measure import state_fields
 from vt_dynamics.engine import DEFAULT_SUBSTEPS, MAX_SUBSTEPS, StreamingEngine
 from vt_dynamics.engine import INPUT_LOST, InputLimits, REJECTION_KINDS, RESYNC_KINDS
+from vt_dynamics.engine.hertz_contact import contact_loss_mask
 from vt_dynamics.io.cdr import AccelTemplate, CdrError, decode_point_stamped
 from vt_dynamics.io.cdr import encode_acceleration_batch, encode_force_batch, WrenchTemplate
 from vt_dynamics.model.parameters import ParameterError
@@ -42,7 +45,9 @@ from vt_dynamics.nodes.ros_parameters import declare_vehicle_parameters
 from vt_dynamics.nodes.ros_parameters import touches_vehicle_parameters
 from vt_dynamics.nodes.ros_parameters import vehicle_parameters_from_node
 from vt_dynamics.nodes.runner import run_node
-from vt_dynamics.ros.streams import publish_until_sent, stream_qos, StreamReader
+from vt_dynamics.ros.state_topic import StatePublisher
+from vt_dynamics.ros.streams import (is_keep_all, publish_until_sent, qos_overriding_options,
+                                     stream_qos, StreamReader)
 
 INPUT_TOPIC = contract.IRREGULARITY_TOPIC
 OUTPUT_TOPICS = contract.FORCE_TOPICS
@@ -84,6 +89,9 @@ _OPTIONS = {
         DEFAULT_SUBSTEPS, 'model steps per output step (the model steps at rate_hz * substeps; '
         'outputs stay on the rate_hz grid); must divide the period into whole ns',
         value_range=(1, MAX_SUBSTEPS)),
+    'contact': Option(
+        'linear', "wheel/rail contact law: 'linear' (the paper's linearised k_H) or 'hertz' "
+        '(Q = C_H delta^1.5 with loss of contact; C_H gives k_H at the static load)'),
     'max_irregularity_m': Option(0.1, 'largest accepted |z| of an input sample [m]', unit='m'),
     'max_speed_mps': Option(
         120.0, 'largest accepted implied speed between samples [m/s]', unit='m/s'),
@@ -119,29 +127,42 @@ class DynamicsNode(Node):
 
     """
 
+    #: Build the model and the topics at construction (the managed variant waits for
+    #: its configure transition: nodes/managed.py).
+    build_at_init = True
+
     def __init__(self, node_name='dynamics_node', **kwargs):
         super().__init__(node_name, **kwargs)
         params = declare_vehicle_parameters(self, dynamic_ratios=True)
         declare_options(self, _OPTIONS)
         declare_options(self, RATE_OPTIONS)
-        self.rates = InputRateDiagnostics(
-            self, contract.status_prefix(self.get_namespace(), self.get_name()))
         self.declare_parameter('static_wheel_load_n', float(params.static_wheel_load_n),
                                ParameterDescriptor(
                                    name='static_wheel_load_n', read_only=True,
                                    description='Q0 [N]: static wheel load of the parameter '
                                    'set (informational; Delta Q is relative to it)'),
                                ignore_override=True)
+        #: Whether input is taken and outputs published (always, unless managed).
+        self.active = self.build_at_init
+        if self.build_at_init:
+            self.build()
+
+    def build(self):
+        """Build the engine, the topics, the service and the timer from the parameters."""
+        params = vehicle_parameters_from_node(self)
+        self.rates = InputRateDiagnostics(
+            self, contract.status_prefix(self.get_namespace(), self.get_name()))
         option = self._option
         limits = InputLimits(
             max_irregularity_m=option('max_irregularity_m'),
             max_speed_mps=option('max_speed_mps'), max_gap_m=option('max_gap_m'),
             max_gap_s=option('max_gap_s'))
         self.engine = StreamingEngine(params, rate_hz=option('rate_hz'), limits=limits,
-                                      substeps=option('substeps'))
-        # Q0 + dQ < 0: the wheel would lift off, which the linear model cannot represent.
-        self._contact_loss_threshold_n = -float(params.static_wheel_load_n)
-        #: Output samples (axle-steps) with Q0 + dQ < 0, and those already reported.
+                                      substeps=option('substeps'), contact=option('contact'))
+        # Linear law: Q0 + dQ < 0, a lift-off the model cannot represent; Hertz law: Q0 + dQ
+        # = 0, a wheel really off the rail (hertz_contact.contact_loss_mask).
+        self._static_load_n = float(params.static_wheel_load_n)
+        #: Output samples (axle-steps) without contact, and those already reported.
         self.contact_loss_samples = 0
         self._contact_loss_reported = 0
         self.decimation = option('publish_decimation')
@@ -153,7 +174,6 @@ class DynamicsNode(Node):
                                option('input_history'), 'input')
         output_qos = stream_qos(option('output_reliability'), option('output_depth'),
                                 option('output_history'), 'output')
-        self._lossless_output = option('output_history') == 'keep_all'
         self.output_retries = 0
         self.malformed_inputs = 0
         #: Messages published on wheel_force/batch.
@@ -173,21 +193,26 @@ class DynamicsNode(Node):
         self._last_message = dict.fromkeys(kinds, '')
         self._last_input_monotonic_s = None
         self._diagnostics_counts = (0, dict(self.engine.counts), time.monotonic())
+        self._build_topics(input_qos, output_qos)
+        self._log_ready(params)
 
+    def _build_topics(self, input_qos, output_qos):
         # Pre-serialised messages with the stamp and force patched in: cheaper than
         # serialising a WrenchStamped object per axle and step (doc/performance.md).
         self._templates = [WrenchTemplate(frame) for frame in contract.AXLE_FRAMES]
         # Not self._publishers: that is rclpy.Node's own list of every publisher it owns.
-        self._force_publishers = [self.create_publisher(WrenchStamped, topic, output_qos)
+        self._force_publishers = [self._output_publisher(WrenchStamped, topic, output_qos)
                                   for topic in OUTPUT_TOPICS]
+        # Lossless when the forces keep all (the node's option or a qos_overrides parameter).
+        self._lossless_output = is_keep_all(self._force_publishers[0].qos_profile)
         self._publish_calls = [publisher.publish for publisher in self._force_publishers]
-        self._batch_publisher = self.create_publisher(JointTrajectory, BATCH_TOPIC, output_qos)
+        self._batch_publisher = self._output_publisher(JointTrajectory, BATCH_TOPIC, output_qos)
         # The carbody accelerations: same QoS, decimation and reader check as the forces.
         self._acceleration_templates = [AccelTemplate(frame) for frame in contract.CARBODY_FRAMES]
         self._acceleration_publishers = [
-            self.create_publisher(AccelStamped, topic, output_qos)
+            self._output_publisher(AccelStamped, topic, output_qos)
             for topic in contract.ACCELERATION_TOPICS]
-        self._acceleration_batch_publisher = self.create_publisher(
+        self._acceleration_batch_publisher = self._output_publisher(
             JointTrajectory, contract.ACCELERATION_BATCH_TOPIC, output_qos)
         self.acceleration_batch_messages = 0
         #: Input messages taken and fully processed (their outputs published).
@@ -197,17 +222,22 @@ class DynamicsNode(Node):
         self._pending_since_s = None
         self._diagnostics_publisher = self.create_publisher(
             DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        self._state = StatePublisher(self, contract.STATE_TOPIC, speed=True)
+        self._state_fields = {}
         # Taken in bulk with sequence numbers (ros/streams.py): exact input loss counts.
         self._input = StreamReader(self)
         self._input.add(PointStamped, INPUT_TOPIC, input_qos)
         self._service = None
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.create_timer(diagnostics_period_s, self._publish_diagnostics)
+        self.create_timer(self._option('diagnostics_period_s'), self._publish_diagnostics)
+
+    def _log_ready(self, params):
         self.get_logger().info(
             f'{contract.READY_LOG}{INPUT_TOPIC} -> {OUTPUT_TOPICS[0]}..4, '
             f'{contract.ACCELERATION_TOPIC_FAMILY} at '
-            f'{self.engine.rate_hz:g} Hz ({self.engine.substeps} substeps) '
+            f'{self.engine.rate_hz:g} Hz ({self.engine.substeps} substeps, '
+            f'{self.engine.contact} contact) '
             f'(decimation {self.decimation}), static wheel load {params.static_wheel_load_n:.1f}'
             f' N, damping ratios {params.primary_damping_ratio:.4g} / '
             f'{params.secondary_damping_ratio:.4g}')
@@ -226,8 +256,12 @@ class DynamicsNode(Node):
         Wait up to ``timeout_s`` for input, then process what is ready (the runner's loop).
 
         ``service`` (the runner's executor service) is called while a keep_all output is
-        held back by a slow reader, so diagnostics and services keep running.
+        held back by a slow reader, so diagnostics and services keep running. An inactive
+        managed node takes nothing (its input waits in the reader's history).
         """
+        if not self.active:
+            time.sleep(timeout_s)
+            return 0
         self._service = service
         if not self._input.wait(timeout_s):
             self._flush_old_accelerations()
@@ -321,8 +355,8 @@ class DynamicsNode(Node):
             self.get_logger().error(
                 'non-finite wheel force computed: engine reset (state_fault)')
             return
-        self.contact_loss_samples += int(np.count_nonzero(
-            forces < self._contact_loss_threshold_n))
+        self.contact_loss_samples += int(np.count_nonzero(contact_loss_mask(
+            forces, self._static_load_n, self.engine.contact)))
         self._publish(output.stamps_ns.tolist(), forces.tolist(), accelerations.tolist())
 
     def _publish(self, stamps, forces, accelerations):
@@ -446,6 +480,11 @@ class DynamicsNode(Node):
             f'{params.secondary_damping_ratio:.4g}')
         return SetParametersResult(successful=True)
 
+    def _output_publisher(self, msg_type, topic, qos):
+        """Create a data publisher taking the standard ``qos_overrides.<topic>.publisher.*``."""
+        return self.create_publisher(msg_type, topic, copy.copy(qos),
+                                     qos_overriding_options=qos_overriding_options())
+
     # ---- diagnostics ----
     def diagnostic_status(self):
         """Return the current DiagnosticStatus of the input stream (and advance the period)."""
@@ -457,6 +496,20 @@ class DynamicsNode(Node):
         self._diagnostics_counts = (engine.accepted_count, counts, now_s)
         for kind in counts:
             self._flush_warning(kind, now_s)
+        level, reasons = self._status_reasons(counts, counts_before, now_s)
+        status = DiagnosticStatus(
+            level=level, hardware_id='vt_dynamics',
+            name=contract.status_prefix(self.get_namespace(), self.get_name())
+            + contract.NODE_STATUS_SUFFIX,
+            message='; '.join(reasons) if reasons else 'running')
+        values = self._status_values(engine.accepted_count - accepted_before, elapsed_s)
+        status.values = [KeyValue(key=key, value=str(value)) for key, value in values.items()]
+        self._state_fields = state_fields(values)
+        return status
+
+    def _status_reasons(self, counts, counts_before, now_s):
+        """Return the input stream status's (level, reasons in words) of this period."""
+        engine = self.engine
         rejected = {kind: counts[kind] - counts_before[kind] for kind in REJECTION_KINDS
                     if counts[kind] > counts_before[kind]}
         lost = counts[INPUT_LOST] - counts_before[INPUT_LOST]
@@ -473,8 +526,11 @@ class DynamicsNode(Node):
             reasons.append('rejected ' + ', '.join(f'{n} {kind}' for kind, n in rejected.items()))
         if self.contact_loss_samples > self._contact_loss_reported:
             new_samples = self.contact_loss_samples - self._contact_loss_reported
-            reasons.append(f'wheel unloaded: {new_samples} axle-steps with Q0 + dQ < 0 (the '
-                           'linear model is outside its validity there)')
+            reasons.append(
+                f'wheel unloaded: {new_samples} axle-steps with Q0 + dQ < 0 (the linear model '
+                "is outside its validity there: contact 'hertz' models it)"
+                if self.engine.contact == 'linear' else
+                f'wheel off the rail: {new_samples} axle-steps with no contact force (Hertz law)')
             self._contact_loss_reported = self.contact_loss_samples
         if self._last_input_monotonic_s is None:
             reasons.append('no input yet')
@@ -485,17 +541,17 @@ class DynamicsNode(Node):
                            f'({self.vehicle_length_m:.2f} m)')
         if reasons and level == DiagnosticStatus.OK:
             level = DiagnosticStatus.WARN
-        status = DiagnosticStatus(
-            level=level, hardware_id='vt_dynamics',
-            name=contract.status_prefix(self.get_namespace(), self.get_name())
-            + contract.NODE_STATUS_SUFFIX,
-            message='; '.join(reasons) if reasons else 'running')
+        return level, reasons
+
+    def _status_values(self, accepted_in_period, elapsed_s):
+        """Return the input stream status's values (numbers and flags) by key."""
+        engine = self.engine
         lag_s = math.nan
         if engine.last_input_stamp_ns is not None and engine.last_output_stamp_ns is not None:
             lag_s = ((engine.last_input_stamp_ns - engine.last_output_stamp_ns)
                      / contract.NANOSECONDS_PER_SECOND)
         values = {
-            'input_rate_hz': (engine.accepted_count - accepted_before) / elapsed_s,
+            'input_rate_hz': accepted_in_period / elapsed_s,
             contract.IMPLIED_SPEED: engine.implied_speed_mps,
             'lag_s': lag_s,
             contract.ACCEPTED: engine.accepted_count,
@@ -508,8 +564,11 @@ class DynamicsNode(Node):
                                       for publisher in self._force_publishers),
             'acceleration_subscribers': min(publisher.get_subscription_count()
                                             for publisher in self._acceleration_publishers),
+            # The streams' history in effect (options or qos_overrides): lossless or not.
+            'input_keep_all': is_keep_all(self._input.qos(0)),
+            'output_keep_all': self._lossless_output,
         }
-        values.update(counts)
+        values.update(engine.counts)
         values[contract.INPUT_LOSS_EVENTS] = engine.input_loss_events
         # Samples whose outputs are all published: a status sent from inside a held-back
         # publish (the executor runs then) must not count the samples still being processed.
@@ -521,12 +580,17 @@ class DynamicsNode(Node):
         values['acceleration_batch_messages'] = self.acceleration_batch_messages
         values[contract.STATE_FAULTS] = self.state_faults
         values[contract.CONTACT_LOSS_SAMPLES] = self.contact_loss_samples
-        status.values = [KeyValue(key=key, value=str(value)) for key, value in values.items()]
-        return status
+        return values
+
+    def destroy_streams(self):
+        """Destroy the raw input stream (the other entities are rclpy's)."""
+        if hasattr(self, '_input'):
+            self._input.destroy()
+            del self._input
 
     def destroy_node(self):
         """Destroy the input stream, then the node."""
-        self._input.destroy()
+        self.destroy_streams()
         return super().destroy_node()
 
     def _publish_diagnostics(self):
@@ -534,6 +598,8 @@ class DynamicsNode(Node):
         array.header.stamp = self.get_clock().now().to_msg()
         array.status = [self.diagnostic_status(), *self.rates.statuses('vt_dynamics')]
         self._diagnostics_publisher.publish(array)
+        # The same numbers for programs, on typed topics (the monitor's speed among them).
+        self._state.publish(self._state_fields, self.engine.implied_speed_mps)
 
 
 def main(args=None):

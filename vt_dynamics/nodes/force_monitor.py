@@ -20,7 +20,7 @@ import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import TwistStamped, WrenchStamped
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -29,6 +29,7 @@ from trajectory_msgs.msg import JointTrajectory
 from vt_dynamics import contract
 from vt_dynamics.analysis.axle_tracker import AxleTracker, require_positive  # noqa: F401
 from vt_dynamics.analysis.limits import GMTT0088_WHEEL_FORCE_LIMIT_N
+from vt_dynamics.analysis.measure import state_fields
 from vt_dynamics.contract import AXLES, BATCH_TOPIC, DIAGNOSTICS_TOPIC, FORCE_TOPICS
 from vt_dynamics.io.cdr import CdrError, decode_force_batch, decode_wrench_force_z
 from vt_dynamics.nodes.model_follower import ModelFollower
@@ -43,11 +44,11 @@ from vt_dynamics.nodes.ros_parameters import (declare_vehicle_parameters,
                                               touches_vehicle_parameters,
                                               vehicle_parameters_from_node)
 from vt_dynamics.nodes.runner import run_node
+from vt_dynamics.ros.state_topic import LATCHED_QOS, StatePublisher
 from vt_dynamics.ros.streams import (AUTO_RELIABILITY, reliability_option, stream_qos,
-                                       StreamReader)
+                                     StreamReader)
 
 #: Suffix of the dynamics node's status that carries implied_speed_mps.
-INPUT_STREAM_SUFFIX = contract.NODE_STATUS_SUFFIX
 #: Period of the timer that hands the accumulated messages to numpy [s].
 PROCESS_PERIOD_S = 0.05
 #: Period of the check that the subscriptions match the publishers' reliability [s].
@@ -64,7 +65,7 @@ PARAMETERS = {
     'spectrum_segment_s': Option(2.0, 'Welch segment [s]; bin spacing 1/segment [Hz]', unit='s'),
     'speed_mps': Option(
         -1.0, 'speed for the prediction [m/s]; <= 0: implied_speed_mps of the '
-        f'dynamics node from {DIAGNOSTICS_TOPIC}', unit='m/s', read_only=False),
+        f'dynamics node from {contract.SPEED_TOPIC}', unit='m/s', read_only=False),
     'track': Option('low', "ORE track level of the prediction: 'low' or 'high'", read_only=False),
     'wavelength_min_m': Option(
         3.0, 'shortest irregularity wavelength of the prediction [m] '
@@ -120,6 +121,11 @@ PARAMETERS = {
 }
 
 
+#: The dynamic parameters checked together (at build and on every change).
+CHECKED_DYNAMIC = ('track', 'wavelength_min_m', 'wavelength_max_m', 'total_force_limit_n',
+                   'dynamic_force_limit_n', 'rms_limit_n', 'warn_fraction', 'stale_timeout_s')
+
+
 class ForceMonitor(Node):
     """
     Monitor the four wheel-force streams: RMS, spectra, prediction, limits, diagnostics.
@@ -138,11 +144,23 @@ class ForceMonitor(Node):
 
     """
 
+    #: Build the streams and the topics at construction (the managed variant waits for its
+    #: configure transition: nodes/managed.py).
+    build_at_init = True
+
     def __init__(self, node_name='force_monitor', **kwargs):
         super().__init__(node_name, **kwargs)
-        self.params = declare_vehicle_parameters(self, dynamic_ratios=True)
+        declare_vehicle_parameters(self, dynamic_ratios=True)
         declare_options(self, PARAMETERS)
         declare_options(self, RATE_OPTIONS)
+        #: Whether forces are taken and statistics published (always, unless managed).
+        self.active = self.build_at_init
+        if self.build_at_init:
+            self.build()
+
+    def build(self):
+        """Build the trackers, the streams, the outputs and the timers from the parameters."""
+        self.params = vehicle_parameters_from_node(self)
         self.rates = InputRateDiagnostics(
             self, contract.status_prefix(self.get_namespace(), self.get_name()))
         value = self.value
@@ -150,10 +168,7 @@ class ForceMonitor(Node):
                      'diagnostics_period_s'):
             require_positive(name, value(name), 'Hz' if name.endswith('hz') else (
                 'm/s' if name.endswith('mps') else 's'))
-        self._check_dynamic(value('track'), value('wavelength_min_m'),
-                            value('wavelength_max_m'), value('total_force_limit_n'),
-                            value('dynamic_force_limit_n'), value('rms_limit_n'),
-                            value('warn_fraction'), value('stale_timeout_s'))
+        self._check_dynamic({name: value(name) for name in CHECKED_DYNAMIC})
         reliability = reliability_option(value('input_reliability'), 'input_reliability')
         force_qos = stream_qos('reliable' if reliability == AUTO_RELIABILITY else reliability,
                                value('input_depth'), value('input_history'), 'input')
@@ -165,12 +180,17 @@ class ForceMonitor(Node):
         self._pending = [[] for _ in AXLES]
         self.last_receive_s = None
         self._last_received = [0] * len(AXLES)
-        self._diagnostic_speed_mps = math.nan
-        self._diagnostic_speed_name = ''
+        # The dynamics node's implied speed (its typed speed topic), NaN until one arrives.
+        self._topic_speed_mps = math.nan
 
         self.status = MonitorStatus(self)
         self._prediction = PredictionCache(self.params, value('speed_band_mps'))
+        self._build_inputs(force_qos, adaptive)
+        self._build_outputs(adaptive)
 
+    def _build_inputs(self, force_qos, adaptive):
+        """Create the force, track and acceleration streams and the speed subscription."""
+        value = self.value
         # Raw CDR taken in bulk with sequence numbers (ros/streams.py): exact loss counts.
         self.forces = StreamReader(self)
         self.batch_input = value('input_topics') == 'batch'
@@ -189,7 +209,12 @@ class ForceMonitor(Node):
                       if value('track_quality') else None)
         self.comfort = (RideComfort(self, force_qos, adaptive) if value('ride_comfort')
                         else None)
-        self.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, 50)
+        self.create_subscription(TwistStamped, contract.SPEED_TOPIC, self._on_speed, LATCHED_QOS)
+
+    def _build_outputs(self, adaptive):
+        """Create the output topics, the model follower and the timers; log ready."""
+        value = self.value
+        self._state = StatePublisher(self, contract.STATE_TOPIC)
         self.outputs = MonitorOutputs(self)
         self._diagnostics_publisher = self.create_publisher(
             DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
@@ -222,8 +247,10 @@ class ForceMonitor(Node):
         return self.get_parameter(name).value
 
     @staticmethod
-    def _check_dynamic(track, wavelength_min_m, wavelength_max_m, total_force_limit_n,
-                       dynamic_force_limit_n, rms_limit_n, warn_fraction, stale_timeout_s):
+    def _check_dynamic(values):
+        """Check the dynamic parameters :data:`CHECKED_DYNAMIC` (``{name: value}``)."""
+        track, warn_fraction = values['track'], values['warn_fraction']
+        wavelength_min_m, wavelength_max_m = values['wavelength_min_m'], values['wavelength_max_m']
         if track not in ('low', 'high'):
             raise ValueError(f"track = {track!r} must be 'low' or 'high'")
         if not (math.isfinite(wavelength_min_m) and math.isfinite(wavelength_max_m)
@@ -231,24 +258,22 @@ class ForceMonitor(Node):
             raise ValueError(
                 f'wavelength_min_m = {wavelength_min_m!r}, wavelength_max_m = '
                 f'{wavelength_max_m!r} must satisfy 0 < min < max [m]')
-        require_positive('total_force_limit_n', total_force_limit_n, 'N')
-        for name, limit in (('dynamic_force_limit_n', dynamic_force_limit_n),
-                            ('rms_limit_n', rms_limit_n)):
+        require_positive('total_force_limit_n', values['total_force_limit_n'], 'N')
+        for name in ('dynamic_force_limit_n', 'rms_limit_n'):
+            limit = values[name]
             if not (math.isfinite(limit) and limit >= 0.0):
                 raise ValueError(f'{name} = {limit!r} must be >= 0 [N] (0 = off)')
         if not 0.0 < warn_fraction <= 1.0:
             raise ValueError(f'warn_fraction = {warn_fraction!r} must be in (0, 1]')
-        require_positive('stale_timeout_s', stale_timeout_s, 's')
+        require_positive('stale_timeout_s', values['stale_timeout_s'], 's')
 
     def _on_set_parameters(self, parameters):
-        values = {name: self.value(name) for name in (
-            'track', 'wavelength_min_m', 'wavelength_max_m', 'total_force_limit_n',
-            'dynamic_force_limit_n', 'rms_limit_n', 'warn_fraction', 'stale_timeout_s')}
+        values = {name: self.value(name) for name in CHECKED_DYNAMIC}
         for parameter in parameters:
             if parameter.name in values:
                 values[parameter.name] = parameter.value
         try:
-            self._check_dynamic(**values)
+            self._check_dynamic(values)
             params = self._model(parameters)
         except (ValueError, TypeError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
@@ -298,6 +323,9 @@ class ForceMonitor(Node):
     # ---- input ----
     def pump(self, timeout_s, service=None):
         """Wait up to ``timeout_s`` for force messages and queue what is ready (runner loop)."""
+        if not self.active:  # an inactive managed node: the input waits in the readers
+            time.sleep(timeout_s)
+            return 0
         taken = 0
         samples, first_ns, last_ns = 0, None, None  # of axle 1, for the rate statuses
         for index in self.forces.wait(timeout_s):
@@ -340,21 +368,10 @@ class ForceMonitor(Node):
         """Force messages for axle ``index`` (0-based) never received (sequence numbers)."""
         return self.loss_of(index).lost
 
-    def _on_diagnostics(self, message):
-        for status in message.status:
-            # Only this vehicle's dynamics node: every vehicle shares the root /diagnostics.
-            if not status.name.endswith(INPUT_STREAM_SUFFIX) or contract.status_namespace(
-                    status.name) != self.get_namespace():
-                continue
-            for pair in status.values:
-                if pair.key == contract.IMPLIED_SPEED:
-                    try:
-                        speed = float(pair.value)
-                    except ValueError:
-                        continue
-                    if math.isfinite(speed) and speed > 0.0:
-                        self._diagnostic_speed_mps = speed
-                        self._diagnostic_speed_name = status.name[:-len(INPUT_STREAM_SUFFIX)]
+    def _on_speed(self, message):
+        speed = message.twist.linear.x
+        if math.isfinite(speed) and speed > 0.0:
+            self._topic_speed_mps = speed
 
     def _drain(self):
         received_any = False
@@ -384,8 +401,8 @@ class ForceMonitor(Node):
         configured = self.value('speed_mps')
         if configured > 0.0:
             return float(configured), 'parameter speed_mps'
-        if math.isfinite(self._diagnostic_speed_mps):
-            return self._diagnostic_speed_mps, f'{self._diagnostic_speed_name} diagnostics'
+        if math.isfinite(self._topic_speed_mps):
+            return self._topic_speed_mps, f'{self.resolve_topic_name(contract.SPEED_TOPIC)} topic'
         return math.nan, 'none yet'
 
     @property
@@ -403,10 +420,14 @@ class ForceMonitor(Node):
 
     # ---- outputs ----
     def _publish_rms(self):
+        if not self.active:
+            return
         self._drain()
         self.outputs.publish_rms(self.trackers, self.predicted_sigma_n())
 
     def _publish_spectra(self):
+        if not self.active:
+            return
         self._drain()
         self.outputs.publish_spectra(self.trackers, self._prediction)
         if self.comfort is not None:
@@ -429,15 +450,30 @@ class ForceMonitor(Node):
             array.status.append(self.comfort.status(self.status.prefix, speed_mps))
         array.status.extend(self.rates.statuses('vt_dynamics'))
         self._diagnostics_publisher.publish(array)
+        self._publish_state()
 
-    def destroy_node(self):
-        """Stop the prediction worker (without waiting for a running job), then the node."""
+    def _publish_state(self):
+        groups = dict(self.status.state_values)
+        if self.comfort is not None and hasattr(self.comfort, 'state_values'):
+            groups['ride_comfort'] = self.comfort.state_values
+        self._state.publish({f'{group}/{key}': value for group, values in groups.items()
+                             for key, value in state_fields(values).items()})
+
+    def destroy_streams(self):
+        """Stop the prediction worker (without waiting for a job) and the raw streams."""
+        if not hasattr(self, 'forces'):
+            return
         self._prediction.close()
         self.forces.destroy()
         if self.comfort is not None:
             self.comfort.destroy()
         if self.track is not None:
             self.track.destroy()
+        del self.forces
+
+    def destroy_node(self):
+        """Destroy the streams, then the node."""
+        self.destroy_streams()
         return super().destroy_node()
 
 

@@ -14,6 +14,7 @@ from scipy.optimize import brentq
 
 from vt_dynamics.model.frequency import DEFAULT_DAMPING_BOUNDS, DEFAULT_FREQUENCY_POINTS, sigma_q
 from vt_dynamics.model.parameters import VehicleTrackParameters
+from vt_dynamics.studies.hertz_report import hertz_cases
 from vt_dynamics.studies.p2_report import p2_case
 from vt_dynamics.studies.parameter_sweep import (Block, evaluate_curve, PRIMARY_RATIO_AXIS,
                                                  SweepSpec)
@@ -117,6 +118,8 @@ class StudyResult:
     crossings: dict
     #: The dipped joint's P2 (:class:`.p2_report.P2Case`), or None when not computed.
     p2: object = None
+    #: The Hertz contact cases (:func:`.hertz_report.hertz_cases`), or None when not computed.
+    hertz: object = None
 
     def figure_curves(self, figure):
         """Return the curves of one figure, in the paper's order."""
@@ -201,6 +204,8 @@ class StudyPlan:
     #: Also run the P2 case (a dipped joint through the engine and a Radau reference, about 10 s;
     #: :mod:`.p2_report`).
     p2: bool = True
+    #: Also run the Hertz contact cases (:func:`.hertz_report.hertz_cases`, about a minute).
+    hertz: bool = False
 
     def reference_params(self):
         """Return the reference parameter set (Table 1 when none is given)."""
@@ -272,8 +277,12 @@ def run_study(plan=StudyPlan(), progress=None):
     if plan.p2:
         report('P2: a dipped joint through the engine and a Radau reference')
         p2_result = p2_case(params)
+    hertz = None
+    if plan.hertz:
+        # The Hertz contact cases (issue 23): Radau through lift-offs, about a minute.
+        hertz = hertz_cases(params, report)
     return StudyResult(params, track, int(n_points), reference_sigma, tuple(curves), crossings,
-                       p2_result)
+                       p2_result, hertz)
 
 
 def _bogie_crossings(plan, params, report):

@@ -12,6 +12,7 @@ import os
 import numpy as np
 
 from vt_dynamics.files import atomic_write
+from vt_dynamics.studies.hertz_report import hertz_csv_rows
 from vt_dynamics.studies.p2_report import p2_csv_rows
 from vt_dynamics.studies.paper_comparison import at_bound, comparison_markdown
 from vt_dynamics.studies.paper_study import PAPER_VARIATIONS, STUDIED_AXLE
@@ -104,6 +105,8 @@ def study_files(result):
         crossing_rows)
     if result.p2 is not None:
         files['p2_dipped_joint.csv'] = _csv(*p2_csv_rows(result.p2))
+    if result.hertz is not None:
+        files['hertz_contact.csv'] = _csv(*hertz_csv_rows(result.hertz))
     files['comparison.md'] = comparison_markdown(result).encode('utf-8')
     return files
 
