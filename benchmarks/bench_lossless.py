@@ -40,7 +40,7 @@ import psutil
 from vt_dynamics.io.bags import read_forces, read_irregularity
 from vt_dynamics.ros.domain import isolated_ros_env, use_localhost_discovery
 from vt_dynamics.ros.processes import NodeProcess
-from vt_dynamics.testing.bag_chain import run_chain
+from vt_dynamics.testing.bag_chain import ChainSpec, run_chain
 from vt_dynamics.testing.probe import RosProbe
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -184,9 +184,9 @@ def main(argv=None):
                 log_dir = folder / f'logs{run_index}'
                 log_dir.mkdir()
                 try:
-                    run = run_chain(probe, env, in_bag, out_bag, rate, flow_control=current,
-                                    log_dir=log_dir, record=record, launch=launch,
-                                    history_options=current)
+                    run = run_chain(probe, env, ChainSpec(
+                        in_bag, out_bag, log_dir, rate, flow_control=current, record=record,
+                        launch=launch, history_options=current))
                 finally:
                     probe.close()
                 accepted = int(run.node_values.get('accepted', 0))

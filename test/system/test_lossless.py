@@ -17,7 +17,7 @@ import pytest
 from vt_dynamics.engine import StreamingEngine
 from vt_dynamics.io.bags import read_forces, read_irregularity
 from vt_dynamics.model.parameters import VehicleTrackParameters
-from vt_dynamics.testing.bag_chain import FORCE_TOPICS, run_chain
+from vt_dynamics.testing.bag_chain import ChainSpec, FORCE_TOPICS, run_chain
 
 
 VT_DYNAMICS = str(Path(sys.executable).parent / 'vt-dynamics')
@@ -38,8 +38,8 @@ def bags(tmp_path_factory):
 def test_flow_controlled_chain_is_lossless_and_bit_exact(ros_probe, ros_env, tmp_path, bags):
     in_bag, reference_bag = bags
     # 16x requested: more than the chain sustains with record running on 2 cores.
-    run = run_chain(ros_probe, ros_env, in_bag, tmp_path / 'out', rate=16.0,
-                    flow_control=True, log_dir=tmp_path)
+    run = run_chain(ros_probe, ros_env, ChainSpec(in_bag, tmp_path / 'out', tmp_path, rate=16.0,
+                                                  flow_control=True))
     print(run.replay_log.splitlines()[-1])
     print(run.record_log.splitlines()[-1])
     n_samples = read_irregularity(in_bag)[0].size
@@ -86,10 +86,10 @@ def test_timed_overload_counts_exactly_what_is_missing(ros_probe, ros_env, tmp_p
     # Shallow keep-last input and 30x real time: the node cannot keep up and loses input.
     # Its output and the recorder keep all, so the recorded forces are everything the node
     # published, and each break in them is one of the node's re-synchronisations.
-    run = run_chain(ros_probe, ros_env, in_bag, tmp_path / 'out', rate=30.0,
-                    flow_control=False, log_dir=tmp_path,
-                    node_params={'input_depth': 100, 'output_history': 'keep_all'},
-                    record_args=['--qos-history', 'keep_all'])
+    run = run_chain(ros_probe, ros_env, ChainSpec(
+        in_bag, tmp_path / 'out', tmp_path, rate=30.0, flow_control=False,
+        node_params={'input_depth': 100, 'output_history': 'keep_all'},
+        record_args=('--qos-history', 'keep_all')))
     print(run.replay_log.splitlines()[-1])
     print(run.record_log.splitlines()[-1])
     print({key: run.node_values[key] for key in
@@ -134,12 +134,12 @@ def test_timed_overload_record_and_monitor_count_their_losses(ros_probe, ros_env
     # The node keeps up (keep-all input, held back by nobody: its output is keep-last), while
     # the recorder and the monitor, with shallow keep-last queues, fall behind 16 kHz of
     # force messages per topic group and lose some.
-    run = run_chain(ros_probe, ros_env, in_bag, tmp_path / 'out', rate=40.0,
-                    flow_control=False, log_dir=tmp_path,
-                    node_params={'input_history': 'keep_all', 'output_depth': 10},
-                    record_args=['--qos-depth', '10'],
-                    monitor_params={'input_depth': 10, 'speed_mps': 250.0 / 3.6,
-                                    'input_topics': monitor_input})
+    run = run_chain(ros_probe, ros_env, ChainSpec(
+        in_bag, tmp_path / 'out', tmp_path, rate=40.0, flow_control=False,
+        node_params={'input_history': 'keep_all', 'output_depth': 10},
+        record_args=('--qos-depth', '10'),
+        monitor_params={'input_depth': 10, 'speed_mps': 250.0 / 3.6,
+                        'input_topics': monitor_input}))
     print(run.record_log.splitlines()[-1])
     steps = run.published_steps
     assert steps > 0

@@ -19,7 +19,7 @@ from vt_dynamics import contract
 from vt_dynamics.analysis.live_comfort import ComfortWindow
 from vt_dynamics.analysis.measure import latest_status_values
 from vt_dynamics.io.bags import read_accelerations
-from vt_dynamics.testing.bag_chain import run_chain
+from vt_dynamics.testing.bag_chain import ChainSpec, run_chain
 
 
 VT_DYNAMICS = str(Path(sys.executable).parent / 'vt-dynamics')
@@ -42,8 +42,8 @@ def test_acceleration_topics_arrive_complete_and_equal_process(ros_probe, ros_en
     """0.8 km (7 s of output): every step of the three topics recorded, bit for bit."""
     in_bag, reference_bag = _bags(tmp_path, 0.8, 3)
     topics = contract.BAG_ACCELERATION_TOPICS
-    run = run_chain(ros_probe, ros_env, in_bag, tmp_path / 'out', rate=16.0,
-                    flow_control=True, log_dir=tmp_path, topics=topics)
+    run = run_chain(ros_probe, ros_env, ChainSpec(in_bag, tmp_path / 'out', tmp_path, rate=16.0,
+                                                  flow_control=True, topics=topics))
     assert run.record_lost == dict.fromkeys(topics, 0), run.record_log
     steps = run.published_steps
     assert steps > 6_000 and all(run.recorded_counts[topic] == steps for topic in topics)
@@ -67,11 +67,11 @@ def test_monitor_comfort_equals_offline_and_agrees_with_prediction(
     in_bag, reference_bag = _bags(tmp_path, 3.0, 11)
     comfort = ros_probe.collect(contract.absolute(contract.COMFORT_TOPIC), Float64MultiArray)
     diagnostics = ros_probe.collect(contract.DIAGNOSTICS_TOPIC, contract.DIAGNOSTICS_TYPE)
-    run = run_chain(ros_probe, ros_env, in_bag, tmp_path / 'out', rate=16.0,
-                    flow_control=True, log_dir=tmp_path, record=False,
-                    monitor_params={'speed_mps': SPEED_MPS, 'input_history': 'keep_all',
-                                    'spectrum_window_s': WINDOW_S, 'spectrum_period_s': 0.5,
-                                    'diagnostics_period_s': 0.25, 'ride_comfort': True})
+    run = run_chain(ros_probe, ros_env, ChainSpec(
+        in_bag, tmp_path / 'out', tmp_path, rate=16.0, flow_control=True, record=False,
+        monitor_params={'speed_mps': SPEED_MPS, 'input_history': 'keep_all',
+                        'spectrum_window_s': WINDOW_S, 'spectrum_period_s': 0.5,
+                        'diagnostics_period_s': 0.25, 'ride_comfort': True}))
     stamps, recorded = read_accelerations(reference_bag)
     steps = run.published_steps
     assert steps == stamps.size > 40_000, (steps, stamps.size)

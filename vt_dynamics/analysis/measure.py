@@ -149,6 +149,16 @@ def real_time_factor(sim_ns, wall_ns):
     return float(sim_ns.max() - sim_ns.min()) / wall_span
 
 
+def status_values(status):
+    """
+    Return a ``diagnostic_msgs/DiagnosticStatus``'s key/value pairs as ``{key: value}``.
+
+    The one reader of diagnostics values (strings, as published); diagnostics are for people
+    and aggregators, what a program waits on is on the typed state topics (:func:`state_values`).
+    """
+    return {pair.key: pair.value for pair in status.values}
+
+
 def latest_status_values(diagnostic_arrays, name):
     """
     Return the key/value pairs of the newest status called ``name``, or None before one.
@@ -169,7 +179,7 @@ def latest_status_values(diagnostic_arrays, name):
     for diagnostic_array in reversed(diagnostic_arrays):
         for status in diagnostic_array.status:
             if status.name == name:
-                return {pair.key: pair.value for pair in status.values}
+                return status_values(status)
     return None
 
 

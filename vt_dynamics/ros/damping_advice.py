@@ -1,0 +1,121 @@
+"""
+The runtime of ``vt-dynamics apply-advice``: the monitor's advised damping set on the node.
+
+The force monitor advises, per speed band, the primary damping ratio zeta_b that minimises the
+rear-axle sigma_Q (``best_primary_damping_ratio`` of its axle state). :func:`apply_advice`
+waits for that advice on the monitor's typed state topic (``~/state``), then sets it on the
+dynamics node through the node's ``set_parameters`` service (``primary_damping_ratio`` is a
+dynamic parameter: the node rebuilds its model without a jump in the forces).
+"""
+
+from dataclasses import dataclass
+import math
+import time
+
+from vt_dynamics import contract
+from vt_dynamics.analysis.measure import state_group, state_values
+from vt_dynamics.ros.background import InProcessNode
+from vt_dynamics.ros.launch_plan import normalise_namespace
+
+#: The axle whose sigma_Q the advice minimises (nodes/monitor_prediction.py: ADVISED_AXLE).
+ADVISED_AXLE = 4
+
+
+class AdviceError(RuntimeError):
+    """No advice, no node, or the node refused the value (the message says which)."""
+
+
+@dataclass(frozen=True)
+class AdviceRequest:
+    """Where to take the advice from and where to set it."""
+
+    #: The vehicle's namespace.
+    namespace: str = '/'
+    #: Dynamics node name.
+    node: str = contract.DYNAMICS_NODE_NAME
+    #: Force monitor name.
+    monitor: str = contract.MONITOR_NODE_NAME
+    #: Set this primary damping ratio instead of the advice (None: the advice).
+    ratio: float = None
+    #: Longest wait for the advice and the node [s].
+    timeout_s: float = 30.0
+
+
+@dataclass(frozen=True)
+class AdviceResult:
+    """What was set, on which node, from where."""
+
+    ratio: float
+    target: str
+    source: str
+
+
+def advice_of(state):
+    """Return (ratio, speed [m/s]) of the monitor's advice in its state, or None before one."""
+    values = state_group(state, f'axle_{ADVISED_AXLE}')
+    ratio = float(values.get('best_primary_damping_ratio', math.nan))
+    speed_mps = float(values.get('speed_mps', math.nan))
+    return (ratio, speed_mps) if math.isfinite(ratio) and ratio > 0.0 else None
+
+
+def _set_ratio(ros, client, target, ratio, deadline):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    if not client.wait_for_service(timeout_sec=max(deadline - time.monotonic(), 0.1)):
+        raise AdviceError(f'no parameter service {target}/set_parameters (is the dynamics '
+                          'node running?)')
+    request = SetParameters.Request(parameters=[Parameter(
+        name='primary_damping_ratio', value=ParameterValue(
+            type=ParameterType.PARAMETER_DOUBLE, double_value=float(ratio)))])
+    future = client.call_async(request)
+    if not ros.wait_until(future.done, timeout_s=max(deadline - time.monotonic(), 1.0)):
+        raise AdviceError(f'{target}/set_parameters did not answer')
+    result = future.result().results[0]
+    if not result.successful:
+        raise AdviceError(f'{target} refused primary_damping_ratio = {ratio!r}: '
+                          f'{result.reason}')
+
+
+def apply_advice(request):
+    """
+    Set the advised (or the given) primary damping ratio on the dynamics node.
+
+    Returns
+    -------
+    AdviceResult
+
+    Raises
+    ------
+    AdviceError
+        No advice within the timeout, no parameter service, or the node refused the value.
+
+    """
+    from rcl_interfaces.srv import SetParameters
+    from std_msgs.msg import Float64MultiArray
+    namespace = normalise_namespace(request.namespace)
+    target = contract.absolute(request.node, namespace)
+    state_topic = contract.state_topic(request.monitor, namespace)
+    state = {}
+
+    def on_state(message):
+        state.update(state_values(message))
+
+    ros = InProcessNode(None, 'vt_dynamics_apply_advice', executor='multithreaded',
+                        localhost=False)
+    try:
+        ros.node.create_subscription(Float64MultiArray, state_topic, on_state, 10)
+        client = ros.node.create_client(SetParameters, f'{target}/set_parameters')
+        deadline = time.monotonic() + request.timeout_s
+        if request.ratio is None:
+            if not ros.wait_until(lambda: advice_of(state) is not None,
+                                  timeout_s=request.timeout_s):
+                raise AdviceError(f'no advice on {state_topic} within {request.timeout_s:g} s '
+                                  '(is the force monitor running, with a speed?)')
+            ratio, speed_mps = advice_of(state)
+            source = f'advised by {request.monitor} at {speed_mps:.2f} m/s'
+        else:
+            ratio, source = request.ratio, 'given'
+        _set_ratio(ros, client, target, ratio, deadline)
+    finally:
+        ros.close()
+    return AdviceResult(ratio, target, source)
