@@ -138,7 +138,43 @@ class _BlockForms:
         self.transition_t = np.ascontiguousarray(powers[internal].T)
 
 
-class DiscreteForceModel:
+class DiscreteSizes:
+    """
+    What the linear and the Hertz model share: their sizes and how a start state is made.
+
+    Both step ``self.discrete`` (the Tustin form of ``self.continuous``, step ``self.step_s``).
+    """
+
+    def tustin_state(self, physical, eta):
+        """Return the discrete state x_d of the physical state ``physical`` under input ``eta``."""
+        a, b = self.continuous.a, self.continuous.b
+        m = np.eye(self.n_states) - 0.5 * self.step_s * a
+        return m @ physical - 0.5 * self.step_s * (b @ eta)
+
+    def checked_state(self, state):
+        """Return a copy of a discrete state given by a caller, checked for its shape."""
+        state = np.asarray(state, dtype=float)
+        if state.shape != (self.n_states,):
+            raise ValueError(f'state must have shape ({self.n_states},), got {state.shape}')
+        return state.copy()
+
+    @property
+    def n_states(self):
+        """Return the number of states."""
+        return self.discrete.n_states
+
+    @property
+    def n_inputs(self):
+        """Return the number of inputs (the irregularity under each wheel)."""
+        return self.discrete.b.shape[1]
+
+    @property
+    def n_outputs(self):
+        """Return the number of outputs (the rows of C: forces, then accelerations)."""
+        return self.discrete.c.shape[0]
+
+
+class DiscreteForceModel(DiscreteSizes):
     """
     The Tustin-discretised model with its state, stepped over blocks of inputs.
 
@@ -186,21 +222,6 @@ class DiscreteForceModel:
         #: The block's working vector: its first state, then its inputs.
         self._block_width = self.n_states + self._block_inputs
 
-    @property
-    def n_states(self):
-        """Return the number of states."""
-        return self.discrete.n_states
-
-    @property
-    def n_inputs(self):
-        """Return the number of inputs (the irregularity under each wheel)."""
-        return self.discrete.b.shape[1]
-
-    @property
-    def n_outputs(self):
-        """Return the number of outputs (the rows of C)."""
-        return self.discrete.c.shape[0]
-
     def reset(self):
         """Put the state at rest (all coordinates and velocities zero)."""
         self._start_block(np.zeros(self.n_states), last_step=None)
@@ -235,15 +256,11 @@ class DiscreteForceModel:
         # Static equilibrium of x' = A x + B u with x = (q, 0): A[n:, :n] q + B[n:] u = 0.
         static_map = -np.linalg.solve(a[n:, :n], b[n:])
         physical = np.concatenate([static_map @ eta, static_map @ rate])
-        m = np.eye(self.n_states) - 0.5 * self.step_s * a
-        self._start_block(m @ physical - 0.5 * self.step_s * (b @ eta), last_step=None)
+        self._start_block(self.tustin_state(physical, eta), last_step=None)
 
     def start_from_state(self, state):
         """Start a new block grid from the discrete state x_d ``state`` (shape (n_states,))."""
-        state = np.asarray(state, dtype=float)
-        if state.shape != (self.n_states,):
-            raise ValueError(f'state must have shape ({self.n_states},), got {state.shape}')
-        self._start_block(state.copy(), last_step=None)
+        self._start_block(self.checked_state(state), last_step=None)
 
     @property
     def state(self):

@@ -42,7 +42,8 @@ import math
 import numpy as np
 
 from vt_dynamics.engine.force_model import check_substeps, EngineError
-from vt_dynamics.engine.force_model import DEFAULT_BLOCK_STEPS, N_FORCE_OUTPUTS, output_state_space
+from vt_dynamics.engine.force_model import DEFAULT_BLOCK_STEPS, DiscreteSizes, N_FORCE_OUTPUTS
+from vt_dynamics.engine.force_model import output_state_space
 from vt_dynamics.model.state_space import discretise_bilinear
 
 #: The contact laws of the engine: the paper's linearised spring (default) and Hertz's.
@@ -142,7 +143,7 @@ class HertzLaw:
             self.static_load_n)
 
 
-class HertzForceModel:
+class HertzForceModel(DiscreteSizes):
     """
     The engine's model under the Hertz law: the linear Tustin model plus a per-step contact solve.
 
@@ -208,21 +209,6 @@ class HertzForceModel:
         self._band = (law.static_load_n * (REFINE_BAND[0] - 1.0),
                       law.static_load_n * (REFINE_BAND[1] - 1.0))
 
-    @property
-    def n_states(self):
-        """Return the number of states."""
-        return self.discrete.n_states
-
-    @property
-    def n_inputs(self):
-        """Return the number of inputs (the irregularity under each wheel)."""
-        return self.discrete.b.shape[1]
-
-    @property
-    def n_outputs(self):
-        """Return the number of outputs (forces, then accelerations)."""
-        return self.discrete.c.shape[0]
-
     def reset(self):
         """Put the state at rest (all coordinates and velocities zero)."""
         self._set_state(np.zeros(self.n_states), last_step=None)
@@ -253,16 +239,11 @@ class HertzForceModel:
         """
         eta = np.asarray(eta_m, dtype=float)
         physical = quasi_static_state(self.continuous, eta, eta_rate_mps)
-        a, b = self.continuous.a, self.continuous.b
-        m = np.eye(self.n_states) - 0.5 * self.step_s * a
-        self._set_state(m @ physical - 0.5 * self.step_s * (b @ eta), last_step=None)
+        self._set_state(self.tustin_state(physical, eta), last_step=None)
 
     def start_from_state(self, state):
         """Start from the discrete state x_d ``state`` (shape (n_states,))."""
-        state = np.asarray(state, dtype=float)
-        if state.shape != (self.n_states,):
-            raise ValueError(f'state must have shape ({self.n_states},), got {state.shape}')
-        self._set_state(state.copy(), last_step=None)
+        self._set_state(self.checked_state(state), last_step=None)
 
     @property
     def state(self):
@@ -290,19 +271,11 @@ class HertzForceModel:
 
     def run(self, eta_m):
         """
-        Step the model over consecutive internal inputs.
+        Step the model over consecutive internal inputs, as :meth:`DiscreteForceModel.run`.
 
-        Parameters
-        ----------
-        eta_m : array_like
-            Irregularity under axles 1..4 at consecutive internal steps [m], shape
-            (n * substeps, 4).
-
-        Returns
-        -------
-        numpy.ndarray
-            At every substeps-th internal step: Q - Q0 per wheel [N], then the carbody
-            accelerations [m/s^2, up], shape (n, n_out).
+        ``eta_m`` is the irregularity under axles 1..4 at consecutive internal steps [m],
+        shape (n * substeps, 4); the outputs at every substeps-th internal step are Q - Q0
+        per wheel [N], then the carbody accelerations [m/s^2, up], shape (n, n_out).
 
         """
         u = np.asarray(eta_m, dtype=float)

@@ -38,10 +38,8 @@ class EstimatorStream:
 
     Parameters
     ----------
-    params : VehicleTrackParameters
-    config : EstimatorConfig
-    start_chainage_m : float
-        Odometer chainage of the leading axle at the first sample [m].
+    params, config, start_chainage_m
+        As for :class:`.kalman.TrackEstimator`.
 
     """
 

@@ -20,21 +20,22 @@ from vt_dynamics.fleet.tables import write_table
 
 @dataclass(frozen=True)
 class FleetJob:
-    """One many-bag run."""
+    """
+    One many-bag run.
 
-    #: Bag folders, .mcap/.db3 files, folders searched for bags, globs or @LIST.txt.
+    ``inputs`` are bag folders, .mcap/.db3 files, folders searched for bags, globs or
+    @LIST.txt; ``out_dir`` receives the force bags and records, ``table`` is the summary
+    table (.parquet or .csv); every bag is processed with ``settings``. The bags run on the
+    Dask scheduler at ``scheduler``, or on a local cluster of ``workers`` processes (None: one
+    per core; 0: here, one by one, without Dask); ``redo`` ignores existing records.
+    """
+
     inputs: tuple
-    #: Output folder (force bags and records).
     out_dir: Path
-    #: The summary table (.parquet or .csv).
     table: Path
-    #: What every bag is processed with.
     settings: FleetSettings
-    #: Address of an existing Dask scheduler; None starts a local cluster.
     scheduler: str = None
-    #: Local worker processes (None: one per core; 0: here, one by one, without Dask).
     workers: int = None
-    #: Ignore existing records and do every bag again.
     redo: bool = False
 
 

@@ -27,17 +27,18 @@ class AdviceError(RuntimeError):
 
 @dataclass(frozen=True)
 class AdviceRequest:
-    """Where to take the advice from and where to set it."""
+    """
+    Where to take the advice from and where to set it.
 
-    #: The vehicle's namespace.
+    The monitor ``monitor`` and the dynamics node ``node`` of the vehicle in ``namespace``;
+    ``ratio`` set instead of the advice when given; ``timeout_s`` the longest wait for the
+    advice and the node [s].
+    """
+
     namespace: str = '/'
-    #: Dynamics node name.
     node: str = contract.DYNAMICS_NODE_NAME
-    #: Force monitor name.
     monitor: str = contract.MONITOR_NODE_NAME
-    #: Set this primary damping ratio instead of the advice (None: the advice).
     ratio: float = None
-    #: Longest wait for the advice and the node [s].
     timeout_s: float = 30.0
 
 

@@ -32,7 +32,7 @@ from vt_dynamics.contract import NANOSECONDS_PER_SECOND
 
 from vt_dynamics.engine.force_model import N_FORCE_OUTPUTS, output_state_space
 from vt_dynamics.engine.hertz_contact import HertzLaw, quasi_static_state
-from vt_dynamics.studies.isolated_defect import v_dip_z_m
+from vt_dynamics.studies.isolated_defect import push_samples, v_dip_z_m
 
 #: Output rate of the validation runs [Hz] (the node's default).
 OUTPUT_RATE_HZ = 1000.0
@@ -150,18 +150,12 @@ def run_engine(params, case, contact, substeps=None):
     z_up = case.profile(chainage)
     speed = case.speed_kmh / 3.6
     stamps = np.round(chainage / speed * NANOSECONDS_PER_SECOND).astype(np.int64)
-    out_stamps, out_forces = [], []
-    for stamp, x, z in zip(stamps.tolist(), chainage.tolist(), z_up.tolist()):
-        output = engine.push_sample(stamp, x, z)
-        if output.stamps_ns.size:
-            out_stamps.append(output.stamps_ns)
-            out_forces.append(output.forces_n)
-    stamps_out = np.concatenate(out_stamps)
+    stamps_out, forces_out = push_samples(engine, stamps, chainage, z_up)
     inputs = np.concatenate(recorder.inputs)
     # The first output is the substeps-th input; inputs are one internal step apart.
     first_ns = int(stamps_out[0]) - (substeps - 1) * engine.step_ns
     times = (first_ns + engine.step_ns * np.arange(inputs.shape[0])) / NANOSECONDS_PER_SECOND
-    return EngineRun(stamps_out, np.concatenate(out_forces), times, inputs, recorder.start,
+    return EngineRun(stamps_out, forces_out, times, inputs, recorder.start,
                      substeps)
 
 

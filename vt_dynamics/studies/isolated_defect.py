@@ -155,8 +155,13 @@ def engine_dip_forces(params, profile, speed_mps, spacing_m=FINE_SPACING_M,
     chainage = spacing_m * np.arange(int(round(length_m / spacing_m)) + 1)
     z_up = profile(chainage)
     stamps = np.round(chainage / speed_mps * NANOSECONDS_PER_SECOND).astype(np.int64)
+    return push_samples(engine, stamps, chainage, z_up)
+
+
+def push_samples(engine, stamps_ns, chainage_m, z_up_m):
+    """Feed samples one at a time (the node's live path); return (stamps [ns], forces [N])."""
     out_stamps, out_forces = [], []
-    for stamp, x, z in zip(stamps.tolist(), chainage.tolist(), z_up.tolist()):
+    for stamp, x, z in zip(stamps_ns.tolist(), chainage_m.tolist(), z_up_m.tolist()):
         output = engine.push_sample(stamp, x, z)
         if output.stamps_ns.size:
             out_stamps.append(output.stamps_ns)
