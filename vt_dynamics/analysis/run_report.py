@@ -19,11 +19,6 @@ from vt_dynamics.files import atomic_write
 REPORT_SEGMENT_S = 2.0
 
 
-def atomic_write_bytes(path, data):
-    """Write ``data`` to ``path`` atomically (:func:`vt_dynamics.files.atomic_write`)."""
-    atomic_write(path, bytes(data))
-
-
 def write_force_report(path, traces, predicted_sigma_n, title):
     """
     Draw per-axle force traces (with +/- predicted sigma and measured RMS) and PSDs.
@@ -77,7 +72,7 @@ def write_force_report(path, traces, predicted_sigma_n, title):
     figure.suptitle(title, fontsize=12)
     figure.tight_layout(rect=(0.0, 0.0, 1.0, 0.97))
     buffer = _png_bytes(canvas)
-    atomic_write_bytes(path, buffer)
+    atomic_write(path, bytes(buffer))
 
 
 def _draw_psd(axes, time_s, force_n, axle, last_row):

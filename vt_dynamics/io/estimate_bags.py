@@ -14,8 +14,8 @@ import numpy as np
 from vt_dynamics import contract
 from vt_dynamics.estimation.stream import EstimatorStream
 from vt_dynamics.io.bags import bag_topics, BagError, BagWriter, iter_raw_messages, typestore
-from vt_dynamics.io.cdr import CdrError, decode_accel_linear_z, encode_point_stamped
-from vt_dynamics.io.processing import encode_wrench_stamped
+from vt_dynamics.io.cdr import (CdrError, decode_accel_linear_z, encode_point_stamped,
+                                encode_wrench_stamped)
 
 #: Sensor name of each input topic as a bag holds it.
 BAG_SENSOR_TOPICS = {contract.absolute(topic): name

@@ -13,8 +13,8 @@ from vt_dynamics import contract
 from vt_dynamics.estimation.truth import measured, PROFILE_SPACING_M, simulate_truth
 from vt_dynamics.io.bags import (BagWriter, FORCE_TOPICS, typestore, write_forces,
                                  write_irregularity)
+from vt_dynamics.io.cdr import encode_accel_stamped
 from vt_dynamics.io.estimate_bags import BAG_SPEED_TOPIC
-from vt_dynamics.io.processing import encode_accel_stamped
 
 #: One speed message per this many acceleration samples.
 SPEED_PERIOD_SAMPLES = 10
