@@ -145,6 +145,14 @@ class DiscreteSizes:
     Both step ``self.discrete`` (the Tustin form of ``self.continuous``, step ``self.step_s``).
     """
 
+    def _set_steps(self, dt_s, block_length, substeps):
+        """Keep the output step ``dt_s`` [s], the block length and the substeps."""
+        self.block_length = int(block_length)
+        self.substeps = check_substeps(substeps)
+        #: Output step [s]; the model steps at ``step_s = dt_s / substeps``.
+        self.dt_s = float(dt_s)
+        self.step_s = self.dt_s / self.substeps
+
     def tustin_state(self, physical, eta):
         """Return the discrete state x_d of the physical state ``physical`` under input ``eta``."""
         a, b = self.continuous.a, self.continuous.b
@@ -200,11 +208,7 @@ class DiscreteForceModel(DiscreteSizes):
         """Discretise ``params`` at step ``dt_s / substeps`` [s]; the state starts at rest."""
         if isinstance(block_length, bool) or int(block_length) < 1:
             raise EngineError(f'block_length = {block_length!r} must be at least 1')
-        self.block_length = int(block_length)
-        self.substeps = check_substeps(substeps)
-        #: Output step [s]; the model steps at ``step_s = dt_s / substeps``.
-        self.dt_s = float(dt_s)
-        self.step_s = self.dt_s / self.substeps
+        self._set_steps(dt_s, block_length, substeps)
         self._build(params)
         self.reset()
 

@@ -41,9 +41,8 @@ import math
 
 import numpy as np
 
-from vt_dynamics.engine.force_model import check_substeps, EngineError
-from vt_dynamics.engine.force_model import DEFAULT_BLOCK_STEPS, DiscreteSizes, N_FORCE_OUTPUTS
-from vt_dynamics.engine.force_model import output_state_space
+from vt_dynamics.engine.force_model import (DEFAULT_BLOCK_STEPS, DiscreteSizes, EngineError,
+                                            N_FORCE_OUTPUTS, output_state_space)
 from vt_dynamics.model.state_space import discretise_bilinear
 
 #: The contact laws of the engine: the paper's linearised spring (default) and Hertz's.
@@ -168,10 +167,7 @@ class HertzForceModel(DiscreteSizes):
 
     def __init__(self, params, dt_s, block_length=DEFAULT_BLOCK_STEPS, substeps=1):
         """Discretise ``params`` at ``dt_s / substeps`` [s]; ``block_length`` is not used."""
-        self.block_length = int(block_length)
-        self.substeps = check_substeps(substeps)
-        self.dt_s = float(dt_s)
-        self.step_s = self.dt_s / self.substeps
+        self._set_steps(dt_s, block_length, substeps)
         self._build(params)
         self.reset()
 
