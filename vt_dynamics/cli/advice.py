@@ -31,22 +31,58 @@ def register(subparsers):
     parser.add_argument('--monitor', default='force_monitor', help='force monitor name')
     parser.add_argument('--ratio', type=float, default=None, metavar='ZETA_B',
                         help='set this primary damping ratio instead of the advice')
+    parser.add_argument('--key-file', default=None, metavar='PATH',
+                        help='sign the change with this secret, for a node started with '
+                             "parameter_changes = 'advisor' and the same advisor_key_file "
+                             '(sent to its signed_set_parameters service)')
     parser.add_argument('--timeout', type=float, default=30.0, metavar='S',
                         help='longest wait for the advice and the node [s] (default 30)')
     parser.set_defaults(func=run_apply_advice)
+
+
+def _request(target, ratio, key_file):
+    """Return the SetParameters request of the change, signed when a key file is given."""
+    import time as clock
+
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    from vt_dynamics.nodes.parameter_guard import NONCE, read_key, sign, SIGNATURE
+
+    parameters = [Parameter(name='primary_damping_ratio', value=ParameterValue(
+        type=ParameterType.PARAMETER_DOUBLE, double_value=float(ratio)))]
+    if key_file is None:
+        return SetParameters.Request(parameters=parameters)
+    try:
+        key = read_key(key_file)
+    except ValueError as exc:
+        raise CliError(str(exc).replace('advisor_key_file', '--key-file')) from None
+    nonce = clock.time_ns()
+    signature = sign(key, target, nonce, {'primary_damping_ratio': float(ratio)})
+    parameters += [
+        Parameter(name=NONCE, value=ParameterValue(
+            type=ParameterType.PARAMETER_INTEGER, integer_value=nonce)),
+        Parameter(name=SIGNATURE, value=ParameterValue(
+            type=ParameterType.PARAMETER_STRING, string_value=signature))]
+    return SetParameters.Request(parameters=parameters)
 
 
 def run_apply_advice(args):
     """Set the advised (or the given) primary damping ratio; returns the exit code."""
     import rclpy  # noqa: F401 - first: a missing ROS gives the one-line install hint
     from vt_dynamics.ros.damping_advice import AdviceError, AdviceRequest, apply_advice
+    from vt_dynamics.ros.launch_plan import normalise_namespace
     if not args.timeout > 0.0:
         raise CliError(f'--timeout must be > 0 s, got {args.timeout!r}')
     if args.ratio is not None and not (math.isfinite(args.ratio) and args.ratio > 0.0):
         raise CliError(f'--ratio must be a positive damping ratio, got {args.ratio!r}')
+    target = contract.absolute(args.node, normalise_namespace(args.namespace))
+    _request(target, 1.0, args.key_file)  # an unusable key file fails before any wait
     try:
-        result = apply_advice(AdviceRequest(args.namespace, args.node, args.monitor, args.ratio,
-                                            args.timeout))
+        result = apply_advice(
+            AdviceRequest(args.namespace, args.node, args.monitor, args.ratio, args.timeout,
+                          signed=args.key_file is not None),
+            lambda target, ratio: _request(target, ratio, args.key_file))
     except AdviceError as exc:
         raise CliError(str(exc)) from None
     print(f'apply-advice: primary_damping_ratio = {result.ratio:.4f} set on {result.target} '

@@ -8,6 +8,7 @@ in place that stays readable even when the recorder is killed).
 """
 
 from pathlib import Path
+import sys
 
 from vt_dynamics import contract
 from vt_dynamics.cli.main import CliError
@@ -119,5 +120,9 @@ def run_record(args):
         out=out, topics=tuple(args.topics) if args.topics else None, storage=args.storage,
         duration_s=args.duration, discovery_timeout_s=args.discovery_timeout,
         overwrite=args.overwrite, history=args.qos_history, depth=args.qos_depth))
+    if summary.stopped is not None:
+        # A full disk: the bag was cut back to its last good flush; one line, exit 1.
+        print(f'record: error: {summary.stopped}', file=sys.stderr, flush=True)
+        return 1
     print(summary.line())
     return 0

@@ -48,6 +48,9 @@ def register(subparsers):
     _add_params_argument(study)
     study.add_argument('--quick', action='store_true',
                        help='coarse run for smoke tests: 10 damping values, fewer points')
+    study.add_argument('--no-hertz', dest='hertz', action='store_false',
+                       help='leave out the Hertz contact cases (their Radau references take '
+                            'a minute or more); the figures and tables of Section 4 are the same')
     study.add_argument('--validation', metavar='PATH',
                        help='also write the validation report (conventions, paper vs this '
                             'project, trends) to PATH, e.g. doc/validation.md')
@@ -126,7 +129,7 @@ def run_study_command(args):
         plan = StudyPlan(params, track, n_points, QUICK_DAMPING_GRID, tolerance=QUICK_TOLERANCE,
                          fig2_best_axles=(STUDIED_AXLE,), crossing_scan=12)
     else:
-        plan = StudyPlan(params, track, n_points, PAPER_DAMPING_GRID, hertz=True)
+        plan = StudyPlan(params, track, n_points, PAPER_DAMPING_GRID, hertz=args.hertz)
     result = run_study(plan, progress)
     paths = write_study(result, out_dir, progress)
     print(f'wrote {len(paths)} files to {out_dir}:')
@@ -134,6 +137,7 @@ def run_study_command(args):
         print(f'  {path}')
     if args.validation:
         command = 'vt-dynamics study' + (' --quick' if args.quick else '') + (
+            '' if args.hertz or args.quick else ' --no-hertz') + (
             f' --track {args.track}' if args.track != 'low' else '') + (
             f' --params {args.params}' if args.params else '') + (
             f' --validation {args.validation}')

@@ -32,7 +32,8 @@ class AdviceRequest:
 
     The monitor ``monitor`` and the dynamics node ``node`` of the vehicle in ``namespace``;
     ``ratio`` set instead of the advice when given; ``timeout_s`` the longest wait for the
-    advice and the node [s].
+    advice and the node [s]; ``signed``: through the node's ``signed_set_parameters`` service
+    (a node started with ``parameter_changes = 'advisor'``).
     """
 
     namespace: str = '/'
@@ -40,6 +41,12 @@ class AdviceRequest:
     monitor: str = contract.MONITOR_NODE_NAME
     ratio: float = None
     timeout_s: float = 30.0
+    signed: bool = False
+
+    @property
+    def service(self):
+        """Return the name of the node's service the change goes to."""
+        return 'signed_set_parameters' if self.signed else 'set_parameters'
 
 
 @dataclass(frozen=True)
@@ -59,27 +66,37 @@ def advice_of(state):
     return (ratio, speed_mps) if math.isfinite(ratio) and ratio > 0.0 else None
 
 
-def _set_ratio(ros, client, target, ratio, deadline):
+def plain_request(target, ratio):
+    """Return the unsigned ``SetParameters`` request that sets ``primary_damping_ratio``."""
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
-    if not client.wait_for_service(timeout_sec=max(deadline - time.monotonic(), 0.1)):
-        raise AdviceError(f'no parameter service {target}/set_parameters (is the dynamics '
-                          'node running?)')
-    request = SetParameters.Request(parameters=[Parameter(
+    return SetParameters.Request(parameters=[Parameter(
         name='primary_damping_ratio', value=ParameterValue(
             type=ParameterType.PARAMETER_DOUBLE, double_value=float(ratio)))])
-    future = client.call_async(request)
+
+
+def _set_ratio(ros, client, deadline, target, ratio, request, make_request):
+    service = request.service
+    if not client.wait_for_service(timeout_sec=max(deadline - time.monotonic(), 0.1)):
+        raise AdviceError(f'no parameter service {target}/{service} (is the dynamics node '
+                          'running' + (" with parameter_changes = 'advisor'?)"
+                                       if request.signed else '?)'))
+    # Made last: a signed request's nonce is the wall clock, checked against the node's.
+    future = client.call_async(make_request(target, ratio))
     if not ros.wait_until(future.done, timeout_s=max(deadline - time.monotonic(), 1.0)):
-        raise AdviceError(f'{target}/set_parameters did not answer')
+        raise AdviceError(f'{target}/{service} did not answer')
     result = future.result().results[0]
     if not result.successful:
         raise AdviceError(f'{target} refused primary_damping_ratio = {ratio!r}: '
                           f'{result.reason}')
 
 
-def apply_advice(request):
+def apply_advice(request, make_request=plain_request):
     """
     Set the advised (or the given) primary damping ratio on the dynamics node.
+
+    ``make_request(target, ratio)`` builds the ``SetParameters`` request (the CLI signs it
+    for a ``signed`` request).
 
     Returns
     -------
@@ -105,7 +122,7 @@ def apply_advice(request):
                         localhost=False)
     try:
         ros.node.create_subscription(Float64MultiArray, state_topic, on_state, 10)
-        client = ros.node.create_client(SetParameters, f'{target}/set_parameters')
+        client = ros.node.create_client(SetParameters, f'{target}/{request.service}')
         deadline = time.monotonic() + request.timeout_s
         if request.ratio is None:
             if not ros.wait_until(lambda: advice_of(state) is not None,
@@ -116,7 +133,7 @@ def apply_advice(request):
             source = f'advised by {request.monitor} at {speed_mps:.2f} m/s'
         else:
             ratio, source = request.ratio, 'given'
-        _set_ratio(ros, client, target, ratio, deadline)
+        _set_ratio(ros, client, deadline, target, ratio, request, make_request)
     finally:
         ros.close()
     return AdviceResult(ratio, target, source)

@@ -22,6 +22,7 @@ import rclpy  # noqa: F401 - first: a missing ROS stops before any file is touch
 from vt_dynamics import contract
 from vt_dynamics.io.bags import typestore
 from vt_dynamics.io.recording import RecordingWriter
+from vt_dynamics.io.recording_stop import RecordingStopped
 from vt_dynamics.ros.background import InProcessNode, message_class
 from vt_dynamics.ros.stop_signal import StopFlag
 from vt_dynamics.ros.streams import StreamReader
@@ -54,16 +55,26 @@ class RecordSettings:
 
 @dataclass(frozen=True)
 class RecordSummary:
-    """What a recording wrote: messages and losses per topic."""
+    """
+    What a recording wrote: messages, losses and writers per topic.
+
+    ``stopped`` is the reason when the recording stopped on a write error (a full disk: the bag
+    was cut back to its last good flush), else None.
+    """
 
     out: Path
     counts: dict
     lost: dict
+    writers: dict
+    stopped: str = None
 
     def line(self):
         """Return the one summary line ``vt-dynamics record`` prints."""
+        # A restarted publisher is a new writer numbering from 1: said, never counted as lost.
         parts = [f'{topic}: {count}'
                  + (f' (lost {self.lost[topic]})' if self.lost.get(topic) else '')
+                 + (f' ({self.writers[topic]} writers)' if self.writers.get(topic, 0) > 1
+                    else '')
                  for topic, count in self.counts.items()]
         return (f'{contract.RECORD_SUMMARY_LOG}{sum(self.counts.values())} messages to '
                 f'{self.out}, lost {sum(self.lost.values())}: '
@@ -245,6 +256,7 @@ def record(settings):
     # No executor: the node serves no callbacks; the recorder takes its samples itself.
     ros = InProcessNode(None, 'vt_dynamics_record', executor=None, localhost=False)
     recorder = Recorder(ros.node, writer, patterns, settings.history, settings.depth)
+    stopped = None
     try:
         _record_until_stopped(settings, recorder, writer)
         # Everything that already arrived is written before the subscriptions go.
@@ -253,7 +265,16 @@ def record(settings):
         lost = recorder.lost()
         writer.set_custom_data(loss_custom_data(lost))
         recorder.reader.destroy()
+    except RecordingStopped as exc:
+        stopped = exc
     finally:
         ros.close()
-        writer.close()
-    return RecordSummary(out, writer.counts(), lost)
+        try:
+            writer.close()
+        except RecordingStopped as exc:
+            stopped = exc
+    if stopped is not None:
+        return RecordSummary(out, {}, {}, {}, str(stopped))
+    writers = {topic: recorder.reader.loss[index].streams_started
+               for topic, index in recorder.subscriptions.items()}
+    return RecordSummary(out, writer.counts(), lost, writers)
