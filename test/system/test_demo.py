@@ -115,7 +115,10 @@ def test_demo_view_forwards_the_live_chain(ros_env, tmp_path):
                         completed.stdout)
     assert summary, completed.stdout[-2000:]
     assert summary.group(2) == '0', summary.group(0)
-    counts = dict(part.split(': ') for part in summary.group(3).split(', '))
+    # A count may carry a note, e.g. '18 (missed at start 1)': a sample published before the
+    # view's reader matched (counted apart from losses).
+    counts = {topic: count.split(' ')[0] for topic, count in
+              (part.split(': ') for part in summary.group(3).split(', '))}
     for topic in contract.FORCE_TOPICS + contract.RMS_TOPICS:
         assert int(counts.get(contract.absolute(topic), 0)) >= 1, (topic, summary.group(0))
     for topic in contract.FORCE_TOPICS:  # 3 s simulated at 1 kHz, from the first sample
