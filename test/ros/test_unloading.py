@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from vt_dynamics import contract
-from vt_dynamics.io.processing import compute_forces
+from vt_dynamics.io.processing import compute_forces, EngineSettings
 from vt_dynamics.model.parameters import VehicleTrackParameters
 from vt_dynamics.model.profile_source import build_profile, build_schedule, relative_stamps_ns
 
@@ -84,7 +84,8 @@ def test_hertz_contact_lift_off_is_zero_force_counted_live_and_offline(start_nod
                                      chainage)
     params = VehicleTrackParameters()
     q0 = params.static_wheel_load_n
-    _, forces = compute_forces(stamps, chainage, z_up, params, contact='hertz')[:2]
+    _, forces = compute_forces(stamps, chainage, z_up, params,
+                               EngineSettings(contact='hertz'))[:2]
     assert (q0 + forces).min() == 0.0  # no pull: the wheel leaves the rail
     expected = np.count_nonzero(q0 + forces <= 0.0, axis=0)
     assert np.all(expected > 0)

@@ -29,41 +29,30 @@ PROCESS_CHUNK_SAMPLES = 4096
 ENCODE_CHUNK_STEPS = 65_536
 
 
-def encode_wrench_stamped(stamps_ns, force_z_n, frame_id):
-    """
-    Serialise WrenchStamped messages (only force.z non-zero) to CDR, one bytes object each.
+@dataclass(frozen=True)
+class EngineSettings:
+    """How the streaming engine steps a recorded profile (the node's options of the same names)."""
 
-    The bytes of :func:`vt_dynamics.io.cdr.encode_wrench_stamped_array` (the one encoder),
-    split per message for callers that take messages one at a time.
-
-    Parameters
-    ----------
-    stamps_ns : numpy.ndarray
-        Header stamps [ns], int64, shape (n,).
-    force_z_n : numpy.ndarray
-        wrench.force.z [N], shape (n,).
-    frame_id : str
-        header.frame_id.
-
-    Returns
-    -------
-    list of bytes
-        One serialised message per stamp.
-
-    """
-    buffer = encode_wrench_stamped_array(stamps_ns, force_z_n, frame_id)
-    raw, size = buffer.tobytes(), buffer.shape[1]
-    return [raw[i * size:(i + 1) * size] for i in range(buffer.shape[0])]
+    #: Output (sample) rate [Hz].
+    rate_hz: float = 1000.0
+    #: Plausibility limits (None: the node's defaults).
+    limits: InputLimits = None
+    #: Model steps per output step.
+    substeps: int = DEFAULT_SUBSTEPS
+    #: The contact law, ``'linear'`` or ``'hertz'`` (the node's ``contact``).
+    contact: str = 'linear'
 
 
-def encode_accel_stamped(stamps_ns, linear_z_mps2, frame_id):
-    """
-    Serialise AccelStamped messages (only accel.linear.z non-zero) to CDR, one bytes each.
+@dataclass(frozen=True)
+class OutputSelection:
+    """Where the offline outputs go besides the force bag."""
 
-    ``geometry_msgs/Accel`` (linear, angular) has the layout of ``Wrench`` (force, torque):
-    the bytes are those of :func:`encode_wrench_stamped` with linear.z in place of force.z.
-    """
-    return encode_wrench_stamped(stamps_ns, linear_z_mps2, frame_id)
+    #: Also write the forces as CSV here.
+    csv_path: str = None
+    #: Storage plugin of the force bag (``mcap`` or ``sqlite3``).
+    storage: str = 'mcap'
+    #: Replace existing outputs.
+    overwrite: bool = False
 
 
 @dataclass
@@ -79,8 +68,8 @@ class ProcessReport:
     stepping_s: float = 0.0
 
 
-def compute_outputs(stamps_ns, chainage_m, z_up_m, params, rate_hz=1000.0, limits=None,
-                    progress=None, events=None, substeps=DEFAULT_SUBSTEPS, *, contact='linear'):
+def compute_outputs(stamps_ns, chainage_m, z_up_m, params, settings=None, progress=None,
+                    events=None):
     """
     Run the streaming engine over a whole recorded profile: forces and carbody accelerations.
 
@@ -93,19 +82,13 @@ def compute_outputs(stamps_ns, chainage_m, z_up_m, params, rate_hz=1000.0, limit
         The samples as the node receives them, shape (n,) each.
     params : VehicleTrackParameters
         The vehicle-track parameters.
-    rate_hz : float
-        Output step rate [Hz].
-    limits : InputLimits, optional
-        Plausibility limits (default: the node's defaults).
+    settings : EngineSettings, optional
+        Output rate, plausibility limits, substeps and contact law (default: the node's).
     progress : callable, optional
         Called with (samples done, samples total).
     events : list, optional
         If given, ``(sample index, kind)`` of every rejected sample and re-synchronisation is
         appended to it, in order (the summary tables place them by chainage).
-    substeps : int
-        Model steps per output step (the node's ``substeps``).
-    contact : str
-        The contact law, ``'linear'`` or ``'hertz'`` (the node's ``contact``).
 
     Returns
     -------
@@ -120,9 +103,11 @@ def compute_outputs(stamps_ns, chainage_m, z_up_m, params, rate_hz=1000.0, limit
         The engine, for its counters.
 
     """
-    engine = StreamingEngine(params, rate_hz=rate_hz,
-                             limits=limits if limits is not None else InputLimits(),
-                             substeps=substeps, contact=contact)
+    settings = settings if settings is not None else EngineSettings()
+    engine = StreamingEngine(params, rate_hz=settings.rate_hz,
+                             limits=settings.limits if settings.limits is not None
+                             else InputLimits(), substeps=settings.substeps,
+                             contact=settings.contact)
     out_stamps, out_forces, out_accelerations = [], [], []
     total = len(stamps_ns)
     started = time.perf_counter()
@@ -142,8 +127,8 @@ def compute_outputs(stamps_ns, chainage_m, z_up_m, params, rate_hz=1000.0, limit
         np.empty(0, dtype=np.int64), np.empty((0, 4)), np.empty((0, 3)), engine)
 
 
-def compute_forces(stamps_ns, chainage_m, z_up_m, params, rate_hz=1000.0, limits=None,
-                   progress=None, events=None, substeps=DEFAULT_SUBSTEPS, *, contact='linear'):
+def compute_forces(stamps_ns, chainage_m, z_up_m, params, settings=None, progress=None,
+                   events=None):
     """
     Run the streaming engine over a whole recorded profile: :func:`compute_outputs`, forces only.
 
@@ -152,9 +137,8 @@ def compute_forces(stamps_ns, chainage_m, z_up_m, params, rate_hz=1000.0, limits
     (stamps_out_ns, forces_n, engine), as :func:`compute_outputs` without the accelerations.
 
     """
-    stamps, forces, _, engine = compute_outputs(stamps_ns, chainage_m, z_up_m, params, rate_hz,
-                                                limits, progress, events, substeps,
-                                                contact=contact)
+    stamps, forces, _, engine = compute_outputs(stamps_ns, chainage_m, z_up_m, params, settings,
+                                                progress, events)
     return stamps, forces, engine
 
 
@@ -174,9 +158,8 @@ class BagResult:
     events: list
 
 
-def run_bag(in_bag, out_bag, params, rate_hz=1000.0, topic=IRREGULARITY_TOPIC,
-            storage='mcap', overwrite=False, csv_path=None, limits=None, progress=None,
-            substeps=DEFAULT_SUBSTEPS, *, contact='linear'):
+def run_bag(in_bag, out_bag, params, settings=None, outputs=None, topic=IRREGULARITY_TOPIC,
+            progress=None):
     """
     Do what :func:`process_bag` does and return the arrays too; ``out_bag=None`` writes no bag.
 
@@ -188,21 +171,20 @@ def run_bag(in_bag, out_bag, params, rate_hz=1000.0, topic=IRREGULARITY_TOPIC,
     BagResult
 
     """
-    for output in (out_bag, csv_path):
-        if output is not None and Path(output).exists() and not overwrite:
+    outputs = outputs if outputs is not None else OutputSelection()
+    for output in (out_bag, outputs.csv_path):
+        if output is not None and Path(output).exists() and not outputs.overwrite:
             raise BagError(f'output {str(output)!r} exists (use --overwrite)')
     # Read once: the samples for the engine and the raw messages for the output's copy.
     raw_input = read_raw_topic(in_bag, topic, IRREGULARITY_TYPE)
     stamps, chainage, z_up = decode_irregularity(in_bag, topic, raw_input[1])
     events = []
     forces_stamps, forces, accelerations, engine = compute_outputs(
-        stamps, chainage, z_up, params, rate_hz, limits, progress, events, substeps,
-        contact=contact)
+        stamps, chainage, z_up, params, settings, progress, events)
     if out_bag is not None:
-        write_force_bag(raw_input, out_bag, forces_stamps, forces, accelerations, topic, storage,
-                        overwrite)
-    if csv_path is not None:
-        write_forces_csv(csv_path, forces_stamps, forces)
+        write_force_bag(raw_input, out_bag, forces_stamps, forces, accelerations, topic, outputs)
+    if outputs.csv_path is not None:
+        write_forces_csv(outputs.csv_path, forces_stamps, forces)
     report = ProcessReport(samples=len(stamps), accepted=engine.accepted_count,
                            outputs=len(forces_stamps),
                            rejected={kind: count for kind, count in engine.counts.items()
@@ -214,11 +196,25 @@ def run_bag(in_bag, out_bag, params, rate_hz=1000.0, topic=IRREGULARITY_TOPIC,
                      events)
 
 
-def process_bag(in_bag, out_bag, params, rate_hz=1000.0, topic=IRREGULARITY_TOPIC,
-                storage='mcap', overwrite=False, csv_path=None, limits=None, progress=None,
-                substeps=DEFAULT_SUBSTEPS, *, contact='linear'):
+def process_bag(in_bag, out_bag, params, settings=None, outputs=None, topic=IRREGULARITY_TOPIC,
+                progress=None):
     """
     Read irregularity samples from ``in_bag``, compute forces, write ``out_bag`` (and a CSV).
+
+    Parameters
+    ----------
+    in_bag, out_bag : str or pathlib.Path
+        Input bag (``topic`` of irregularity samples) and output force bag folder.
+    params : VehicleTrackParameters
+        The vehicle-track parameters.
+    settings : EngineSettings, optional
+        How the engine steps (default: the node's defaults).
+    outputs : OutputSelection, optional
+        CSV, storage plugin and overwrite (default: no CSV, mcap, no overwrite).
+    topic : str
+        Input topic.
+    progress : callable, optional
+        Called with (samples done, samples total).
 
     Raises
     ------
@@ -230,12 +226,11 @@ def process_bag(in_bag, out_bag, params, rate_hz=1000.0, topic=IRREGULARITY_TOPI
     ProcessReport
 
     """
-    return run_bag(in_bag, Path(out_bag), params, rate_hz, topic, storage, overwrite, csv_path,
-                   limits, progress, substeps, contact=contact).report
+    return run_bag(in_bag, Path(out_bag), params, settings, outputs, topic, progress).report
 
 
 def write_force_bag(in_bag, out_bag, forces_stamps, forces, accelerations,
-                    topic=IRREGULARITY_TOPIC, storage='mcap', overwrite=False):
+                    topic=IRREGULARITY_TOPIC, outputs=None):
     """
     Write the input's ``topic`` messages, the force and the acceleration topics.
 
@@ -257,13 +252,13 @@ def write_force_bag(in_bag, out_bag, forces_stamps, forces, accelerations,
         Delta Q_1..4 [N], shape (m, 4); carbody accelerations [m/s^2, up], shape (m, 3).
     topic : str
         Input topic copied.
-    storage : str
-        ``'mcap'`` or ``'sqlite3'`` (per-message path).
-    overwrite : bool
-        Replace an existing ``out_bag``.
+    outputs : OutputSelection, optional
+        Its ``storage`` (``'mcap'``, or ``'sqlite3'``: the per-message path) and ``overwrite``
+        (replace an existing ``out_bag``); its ``csv_path`` is not used here.
 
     """
-    with BagWriter(out_bag, storage=storage, overwrite=overwrite) as bag:
+    outputs = outputs if outputs is not None else OutputSelection()
+    with BagWriter(out_bag, storage=outputs.storage, overwrite=outputs.overwrite) as bag:
         bag.add_topic(topic, IRREGULARITY_TYPE)
         _copy_messages(bag, in_bag, topic)
         topics = FORCE_TOPICS + ACCELERATION_TOPICS

@@ -155,8 +155,13 @@ def engine_dip_forces(params, profile, speed_mps, spacing_m=FINE_SPACING_M,
     chainage = spacing_m * np.arange(int(round(length_m / spacing_m)) + 1)
     z_up = profile(chainage)
     stamps = np.round(chainage / speed_mps * NANOSECONDS_PER_SECOND).astype(np.int64)
+    return push_samples(engine, stamps, chainage, z_up)
+
+
+def push_samples(engine, stamps_ns, chainage_m, z_up_m):
+    """Feed samples one at a time (the node's live path); return (stamps [ns], forces [N])."""
     out_stamps, out_forces = [], []
-    for stamp, x, z in zip(stamps.tolist(), chainage.tolist(), z_up.tolist()):
+    for stamp, x, z in zip(stamps_ns.tolist(), chainage_m.tolist(), z_up_m.tolist()):
         output = engine.push_sample(stamp, x, z)
         if output.stamps_ns.size:
             out_stamps.append(output.stamps_ns)
@@ -201,14 +206,19 @@ def p2_of(forces_n, rate_hz, wheel=0):
     return float(np.max(p2_lowpass(forces_n, rate_hz)[:, wheel]))
 
 
+#: Relative tolerance of the Radau reference of :func:`compare_p2`.
+COMPARE_RTOL = 1e-8
+
+
 def compare_p2(params, kind='joint', speed_mps=250.0 / 3.6, substeps=None, rate_hz=1000.0,
-               spacing_m=FINE_SPACING_M, reference=None, rtol=1e-8):
+               spacing_m=FINE_SPACING_M, reference=None):
     """
     Compute the leading wheel's P2 by the engine (as the node calls it) and by Radau.
 
     Both at the engine's output instants in :func:`defect_window`, through the same
     :func:`p2_lowpass`. ``reference`` (forces at those instants, from an earlier call at the
-    same rate) saves the integration.
+    same rate) saves the integration; otherwise it is integrated with rtol
+    :data:`COMPARE_RTOL`.
 
     Returns
     -------
@@ -224,7 +234,7 @@ def compare_p2(params, kind='joint', speed_mps=250.0 / 3.6, substeps=None, rate_
     stamps, forces = stamps[keep], forces[keep]
     if reference is None:
         reference = reference_forces(params, stamps / NANOSECONDS_PER_SECOND, profile,
-                                     speed_mps, 0.0, kinks, rtol=rtol)
+                                     speed_mps, 0.0, kinks, rtol=COMPARE_RTOL)
     model_p2, reference_p2 = p2_of(forces, rate_hz), p2_of(reference, rate_hz)
     return {'model_p2_n': model_p2, 'reference_p2_n': reference_p2,
             'error': model_p2 / reference_p2 - 1.0, 'stamps_ns': stamps, 'model_n': forces,

@@ -20,12 +20,12 @@ import math
 import os
 
 import numpy as np
-from vt_dynamics.model.frequency import (best_primary_damping, DEFAULT_DAMPING_BOUNDS,
-                                         DEFAULT_FREQUENCY_POINTS, sigma_q_sweep)
+from vt_dynamics.model.frequency import (best_primary_damping, DampingSearch,
+                                         DEFAULT_DAMPING_BOUNDS, DEFAULT_FREQUENCY_POINTS,
+                                         sigma_q_sweep)
 from vt_dynamics.model.ore import track_level
 from vt_dynamics.model.parameters import (DAMPING_RATIO_KEYS, field_metadata, field_names,
-                                          ParameterError, VehicleTrackParameters)
-import yaml
+                                          ParameterError, read_yaml, VehicleTrackParameters)
 
 #: Axes that are not fields: the paper's full wheelbases [m] (twice the semi-wheelbase field).
 WHEELBASE_AXES = {'bogie_wheelbase_m': 'bogie_semi_wheelbase_m',
@@ -358,8 +358,9 @@ def evaluate_curve(curve):
     speed_mps = curve.speed_kmh / 3.6
     sigma = sigma_q_sweep(curve.params, [speed_mps], curve.damping_ratios, curve.track,
                           n_points=curve.n_points)[0]
+    search = DampingSearch(tolerance=curve.tolerance)
     best = {axle: best_primary_damping(curve.params, speed_mps, axle, curve.track,
-                                       n_points=curve.n_points, tolerance=curve.tolerance)
+                                       n_points=curve.n_points, search=search)
             for axle in curve.best_axles}
     return CurveResult(sigma, best)
 
@@ -447,13 +448,7 @@ def load_sweep_spec(path, params=None, n_points=None):
     ``params`` (a parameter file, relative to the sweep file) sets the base parameter set; the
     argument ``params`` replaces it, ``n_points`` the file's ``n_points``.
     """
-    try:
-        with open(path, encoding='utf-8') as stream:
-            document = yaml.safe_load(stream)
-    except OSError as exc:
-        raise SweepError(f'cannot read sweep file {path}: {exc.strerror}') from None
-    except yaml.YAMLError as exc:
-        raise SweepError(f'{path}: not valid YAML ({exc})'.replace('\n', ' ')) from None
+    document = read_yaml(path, SweepError, 'sweep file')
     if not isinstance(document, dict):
         raise SweepError(f'{path}: a sweep file must be a mapping (see config/sweeps/)')
     unknown = sorted(set(document) - set(FILE_KEYS))
