@@ -3,9 +3,10 @@ The live ``track_estimator`` node against ``vt-dynamics estimate``: the same byt
 
 A simulated sensor bag (``simulate-sensors``: the forward engine's accelerations with noise
 and a bias, the speed) is replayed into a live node in its own process; a recorder takes
-every estimate topic (at a quarter of real time, so that one Python recorder keeps up with 18
-topics on a shared machine). ``estimate`` on the same bag, with no DDS, must give every message of
-every topic byte for byte, as the forward path's node and ``process`` agree.
+every estimate topic (at an eighth of real time, so that one Python recorder keeps up with 18
+topics on a shared machine with a core busy: at a quarter it kept 89 % of one there).
+``estimate`` on the same bag, with no DDS, must give every message of every topic byte for
+byte, as the forward path's node and ``process`` agree.
 """
 
 from collections import defaultdict
@@ -49,7 +50,7 @@ def test_live_node_gives_the_offline_estimate_byte_for_byte(start_node, ros_prob
     inputs = [contract.absolute(topic) for topic in contract.SENSOR_TOPICS[:4]] + [
         contract.absolute(contract.SENSOR_TOPICS[7]), BAG_SPEED_TOPIC]
     replay = start_node('vt-dynamics', ['replay', str(sensors), '--topics', *inputs,
-                                        '--rate', '0.25', '--wait-subscribers', '1',
+                                        '--rate', '0.125', '--wait-subscribers', '1',
                                         '--flow-control'])
     assert replay.wait(timeout_s=120) == 0, replay.log_text()
     expected = messages_by_topic(offline)
