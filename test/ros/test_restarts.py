@@ -105,7 +105,7 @@ def test_dynamics_node_killed_and_restarted(start_node, ros_probe, tmp_path):
     # One hole in the output grid: the steps the dead node never computed.
     assert jumps.size == 1, stamps[jumps]
     missed_steps = int((stamps[jumps[0] + 1] - stamps[jumps[0]]) // PERIOD_NS) - 1
-    print(f'node down: {missed_steps} output steps never computed; second node: '
+    print(f'recorder hole: {missed_steps} output steps; second node: '
           f'{node[contract.PUBLISHED_STEPS]} steps, input_missed_at_start '
           f'{node[contract.INPUT_MISSED_AT_START]}')
     assert (stamps[jumps[0] + 1] - stamps[jumps[0]]) % PERIOD_NS != 0 or missed_steps > 0
@@ -153,7 +153,14 @@ def test_dynamics_node_killed_and_restarted(start_node, ros_probe, tmp_path):
     span = int((stamps[-1] - stamps[0]) // PERIOD_NS) + 1
     assert int(axle[contract.RECEIVED]) + int(counted['lost_samples']) == span, (
         axle[contract.RECEIVED], counted, span)
-    assert int(counted['lost_samples']) >= missed_steps - 1, (counted, missed_steps)
+    # The recorder's hole holds, besides the steps never computed, the steps of the new
+    # node's first batches that it lost before it matched the new writer (many with a core
+    # busy): the second node's published steps less those recorded after the hole.
+    recorded_after = int(np.count_nonzero(stamps >= stamps[jumps[0] + 1]))
+    never_computed = missed_steps - (int(node[contract.PUBLISHED_STEPS]) - recorded_after)
+    assert 0 < never_computed <= missed_steps, (never_computed, missed_steps, node)
+    print(f'node down: {never_computed} output steps never computed')
+    assert int(counted['lost_samples']) >= never_computed - 1, (counted, never_computed)
 
 
 def test_monitor_killed_and_restarted(start_node, ros_probe):
