@@ -28,7 +28,7 @@ demo: $(STAMP)
 # worker, so its module fixtures are built once), then the `timing` tests (real-time pace, CPU
 # share) alone; the 15 slowest of both runs are printed at the end.
 PYTEST := $(BIN)/python -m pytest
-PARALLEL := -n 2 --dist loadfile
+PARALLEL := -n 2 --dist loadfile --no-loadscope-reorder
 DURATIONS := $(abspath $(VENV))/test-durations.json
 
 test: $(STAMP)

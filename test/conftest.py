@@ -64,6 +64,20 @@ def pytest_collection_modifyitems(config, items):
         raise pytest.UsageError(
             'tests outside the tier folders test/{unit,ros,system,lint}/: '
             + ', '.join(sorted(misplaced)))
+    # The longest files first: the two xdist workers (``--dist loadfile
+    # --no-loadscope-reorder``) take files in this order, so no long file starts last and
+    # leaves one worker running it alone at the end. Only the order changes.
+    rank = {name: index for index, name in enumerate(LONGEST_FILES_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
+
+
+#: Test files of more than about 40 s each on the 2-core CI machine (``make test`` prints the
+#: slowest tests), longest first.
+LONGEST_FILES_FIRST = (
+    'test_study_cli.py', 'test_lossless.py', 'test_restarts.py', 'test_tls_link.py',
+    'test_docs.py', 'test_hil.py', 'test_dynamics_node.py', 'test_estimate_demo.py',
+    'test_replay_record.py', 'test_partition.py', 'test_force_monitor.py', 'test_ride_comfort.py',
+    'test_demo.py')
 
 
 _durations = {}

@@ -20,9 +20,11 @@ from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, Paramet
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
 
 from vt_dynamics import contract
 from vt_dynamics.engine import InputLimits, REJECTION_KINDS, StreamingEngine
+from vt_dynamics.io.cdr import decode_force_batch
 from vt_dynamics.model.irregularity import SpeedSchedule, synthesise_ore_profile
 from vt_dynamics.model.parameters import VehicleTrackParameters
 from vt_dynamics.nodes.ros_parameters import DEFAULT_DAMPING_RATIOS
@@ -87,8 +89,12 @@ class Link(InProcessNode):
     and a background spin thread would starve the test thread.
     """
 
-    def __init__(self, domain_id, node_name='dynamics_node'):
+    def __init__(self, domain_id, node_name='dynamics_node', batch=False):
         self.node_name = node_name
+        # batch: take the forces from the one batch topic (a message per input sample) rather
+        # than the four per-axle topics (four per output step): the tests of long runs, whose
+        # subject is the forces and not the per-axle transport, then spend no minute in rclpy.
+        self.batch = batch
         super().__init__(domain_id, 'vt_test_link', executor='events', spin_thread=False)
         assert self.wait_until(
             lambda: self.publisher.get_subscription_count() >= 1
@@ -102,9 +108,13 @@ class Link(InProcessNode):
                                                qos)
         self.forces = [[] for _ in AXLE_TOPICS]
         self.last_messages = [None] * 4
-        self.subscriptions = [
-            node.create_subscription(WrenchStamped, topic, self._collector(axle), qos)
-            for axle, topic in enumerate(AXLE_TOPICS)]
+        if self.batch:
+            self.subscriptions = [node.create_subscription(
+                JointTrajectory, contract.BAG_BATCH_TOPIC, self._on_batch, qos, raw=True)]
+        else:
+            self.subscriptions = [
+                node.create_subscription(WrenchStamped, topic, self._collector(axle), qos)
+                for axle, topic in enumerate(AXLE_TOPICS)]
         self.diagnostics = []
         node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS_TOPIC,
                                  lambda m: self.diagnostics.append(m.status[0]), 100)
@@ -122,6 +132,11 @@ class Link(InProcessNode):
             forces.append((contract.stamp_to_ns(message.header.stamp), message.wrench.force.z))
             self.last_messages[axle] = message
         return on_message
+
+    def _on_batch(self, data):
+        stamps, forces = decode_force_batch(data)
+        for axle, collected in enumerate(self.forces):
+            collected.extend((stamp, row[axle]) for stamp, row in zip(stamps, forces))
 
     def counts(self):
         return [len(axle) for axle in self.forces]
@@ -158,7 +173,7 @@ class Link(InProcessNode):
         stamps = columns[0][:, 0].astype(np.int64) if columns[0].size else np.empty(0, int)
         for column in columns[1:]:
             np.testing.assert_array_equal(column[:, 0].astype(np.int64), stamps)
-        for axle, message in enumerate(self.last_messages, start=1):
+        for axle, message in enumerate(self.last_messages if not self.batch else (), start=1):
             assert message.header.frame_id == f'axle_{axle}'
             assert (message.wrench.force.x, message.wrench.force.y, message.wrench.torque.x,
                     message.wrench.torque.y, message.wrench.torque.z) == (0.0,) * 5
@@ -272,7 +287,7 @@ class Offset:
 
 def test_speed_ramp_has_no_jump(start_node, probe):
     start_dynamics_node(start_node)
-    link = probe()
+    link = probe(batch=True)
     # 150 -> 250 km/h over 2 km, after 100 m at constant speed; then 300 m at 250 km/h.
     ramp = SpeedSchedule([(100.0, 150.0 / 3.6), (2100.0, 250.0 / 3.6)])
     stamps, chainage, z_up = ore_samples(9600, schedule=ramp)

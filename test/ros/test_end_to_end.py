@@ -1,15 +1,17 @@
 """
 Acceptance 1, end to end over DDS: the time-domain force RMS equals the frequency-domain sigma_Q.
 
-irregularity_source (ORE low, 3-100 m, 0.25 m, 20 km, 6-8x real time)
+irregularity_source (ORE low, 3-100 m, 0.25 m, 10 km, 6-8x real time)
 -> dynamics_node -> a probe on ``wheel_force/axle_1..4``. The RMS of each axle's published
 force, after the first 5 s of simulated time (the start transient), must be within 2 % of
-sigma_q(params, V) (measured offline with the same engine: 0.1-0.3 %).
+sigma_q(params, V) (measured offline with the same engine over 20 km: 0.1-0.3 %; the scatter
+of a mean square falls as 1 / sqrt(length), so 10 km, half the run time, leaves it near
+0.5 %, still four times inside the bound).
 
 A Python subscriber cannot take 4 topics x 1 kHz at several times real time, so the node runs
 with ``publish_decimation`` = 10: the decimated stream samples the same stationary force
 signal at 100 Hz, so its mean square is an unbiased estimate of the same mean square (with
-~8000-29000 samples per axle its scatter stays far below 2 %). The decimated stream must be
+~11000 samples per axle its scatter stays far below 2 %). The decimated stream must be
 complete: stamps exactly t0 + k * 10 dt with no k missing, and the node must have accepted
 every input sample (so no input was dropped either).
 
@@ -32,7 +34,7 @@ from vt_dynamics.model.parameters import VehicleTrackParameters
 from vt_dynamics.ros.background import InProcessNode
 
 
-LENGTH_M = 20000.0
+LENGTH_M = 10000.0
 SPACING_M = 0.25
 DECIMATION = 10
 PERIOD_NS = 1_000_000

@@ -49,8 +49,9 @@ def register(subparsers):
     study.add_argument('--quick', action='store_true',
                        help='coarse run for smoke tests: 10 damping values, fewer points')
     study.add_argument('--no-hertz', dest='hertz', action='store_false',
-                       help='leave out the Hertz contact cases (their Radau references take '
-                            'a minute or more); the figures and tables of Section 4 are the same')
+                       help='leave out the Hertz contact cases (their stiff references take '
+                            'half a minute or more); the figures and tables of Section 4 are '
+                            'the same')
     study.add_argument('--validation', metavar='PATH',
                        help='also write the validation report (conventions, paper vs this '
                             'project, trends) to PATH, e.g. doc/validation.md')

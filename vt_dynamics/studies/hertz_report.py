@@ -1,5 +1,5 @@
 """
-The study's Hertz contact cases: both laws against Radau, for the validation page and report.
+The study's Hertz contact cases: both laws against a stiff solver, for the validation page.
 
 Rendered into ``comparison.md`` of ``vt-dynamics study`` (not ``--quick``) and into
 docs/validation.md; the runs are :func:`.hertz_validation.compare_case`'s.
@@ -20,7 +20,7 @@ def hertz_cases(params, progress=None):
     results = []
     for name in HERTZ_CASES:
         if progress is not None:
-            progress(f'Hertz contact: {name} through both laws and Radau')
+            progress(f'Hertz contact: {name} through both laws and the stiff reference')
         results.append(compare_case(params, name, shortened=True))
     return results
 
@@ -32,7 +32,7 @@ def _percent(value, reference):
 
 
 def _rows(result):
-    """Table rows (quantity, Radau, Hertz, linear) of one case."""
+    """Table rows (quantity, reference, Hertz, linear) of one case."""
     kn, ms = 1e-3, 1e3
     reference, hertz, linear = result['reference'], result['hertz'], result['linear']
     rows = [('force RMS, leading wheel [kN]', reference.rms_n * kn, hertz.rms_n * kn,
@@ -59,8 +59,9 @@ def hertz_markdown(results, params):
         f'{law.static_compression_m * 1e6:.1f} um for Q0 = {law.static_load_n * 1e-3:.2f} kN and '
         f'k_H = {law.stiffness_n_per_m * 1e-9:g} GN/m (the same tangent stiffness at the static '
         'load). Each case runs through the engine as the node calls it (one sample per call, '
-        '1 kHz output, default substeps) under both laws; the reference is a Radau '
-        'integration (`solve_ivp`, rtol 1e-9; 1e-7 on the ORE track) of the same continuous '
+        '1 kHz output, default substeps) under both laws; the reference is an LSODA '
+        'integration (`solve_ivp`, rtol 1e-9; 1e-7 on the ORE track; it agrees with Radau to '
+        'within 1e-7, checked by `test_hertz_validation`) of the same continuous '
         'model under the Hertz law '
         "with the engine's own inputs, piecewise linear between its internal steps, restarted "
         'at every kink of the input and at every contact event (a wheel leaving or landing, '
@@ -74,7 +75,8 @@ def hertz_markdown(results, params):
     for result in results:
         case = result['case']
         lines += [f'### {case.label}, {case.speed_kmh:g} km/h', '',
-                  '| Quantity | Radau (Hertz) | Hertz law | vs Radau | Linear law | vs Radau |',
+                  '| Quantity | Reference (Hertz) | Hertz law | vs reference | Linear law | '
+                  'vs reference |',
                   '|---|---|---|---|---|---|']
         for label, ref, hertz, linear, _, h_raw, l_raw, r_raw in _rows(result):
             lines.append(f'| {label} | {ref:.2f} | {hertz:.2f} | {_percent(h_raw, r_raw)} | '
@@ -82,7 +84,8 @@ def hertz_markdown(results, params):
         intervals = result['reference_intervals_s']
         if intervals:
             first = intervals[0]
-            lines += ['', f'Radau located {len(intervals)} contact losses of the leading wheel; '
+            lines += ['', f'The reference located {len(intervals)} contact losses of the leading '
+                      'wheel; '
                       f'the first from {first[0]:.4f} s to {first[1]:.4f} s '
                       f'({1e3 * (first[1] - first[0]):.2f} ms), '
                       f'{1e3 * sum(b - a for a, b in intervals):.2f} ms in all.']
@@ -92,7 +95,7 @@ def hertz_markdown(results, params):
 
 def hertz_csv_rows(results):
     """Return (header, rows) of the cases for ``hertz_contact.csv``."""
-    header = ['case', 'quantity', 'radau', 'hertz', 'linear']
+    header = ['case', 'quantity', 'reference', 'hertz', 'linear']
     rows = []
     for result in results:
         for label, ref, hertz, linear, *_ in _rows(result):

@@ -1,5 +1,5 @@
 """
-The Hertz contact against an independent stiff solver: Radau with events on the contact.
+The Hertz contact against an independent stiff solver (LSODA) with events on the contact.
 
 Three cases (``test_hertz_validation``, the validation page, the study report):
 
@@ -13,11 +13,17 @@ The engine runs as the node calls it (one ``push_sample`` per sample, 1 kHz outp
 substeps). Its model inputs eta_j at every internal step are recorded, and the reference
 integrates the same continuous model (:func:`.force_model.output_state_space`, the same Hertz
 law) with the same input: piecewise linear in time between the internal steps, which is the
-input the trapezoidal rule integrates. ``scipy.integrate.solve_ivp`` (Radau, rtol 1e-9; 1e-7
+input the trapezoidal rule integrates. ``scipy.integrate.solve_ivp`` (LSODA, rtol 1e-9; 1e-7
 on the ORE track) restarts wherever the input's slope changes (no step straddles a kink of
 the input) and at every contact event
 (a wheel leaving or landing on the rail, located by ``events``), so no step straddles the
 kink of the law either. It starts from the engine's own first state.
+
+Why LSODA (ODEPACK's stiff BDF / Adams switching, stepped in compiled code) and not Radau:
+the same references to within 1e-7 of each other (``test_hertz_validation`` compares them on
+the wheel flat), at a third to a fifth of the CPU time, because scipy's Radau takes each step
+in Python (measured: ORE 120 m 41 s against 13 s; the dipped joint 8.1 s against 1.5 s).
+``REFERENCE_METHODS`` names both; the study uses the first.
 """
 
 import dataclasses
@@ -38,10 +44,14 @@ from vt_dynamics.studies.isolated_defect import push_samples, v_dip_z_m
 OUTPUT_RATE_HZ = 1000.0
 #: Wheel radius of the wheel-flat case [m] (a 920 mm wheel).
 WHEEL_RADIUS_M = 0.46
-#: Tolerances of the Contact-loss duration and the landing impact peak against Radau.
+#: The reference's integrators (``solve_ivp`` methods): the first is the study's; the other
+#: cross-checks it.
+REFERENCE_METHODS = ('LSODA', 'Radau')
+#: Tolerances of the Contact-loss duration and the landing impact peak against the reference.
 DURATION_TOLERANCE = 0.05
 PEAK_TOLERANCE = 0.03
-#: Tolerance of the force RMS on the ORE track (each law against the other, Hertz vs Radau).
+#: Tolerance of the force RMS on the ORE track (each law against the other, Hertz vs the
+#: reference).
 RMS_TOLERANCE = 0.01
 
 
@@ -72,8 +82,8 @@ class HertzCase:
     length_m: float
     #: Chainage of the defect [m] (None: a random track; the window is then the whole run).
     defect_m: float = None
-    #: Relative tolerance of Radau: 1e-9 through lift-offs (the events' instants); 1e-7 on the
-    #: ORE track, where 1e-9 moves no force by more than 4e-4 N (40 m measured) at twice the
+    #: Relative tolerance of the reference: 1e-9 through lift-offs (the events' instants); 1e-7 on
+    #: the ORE track, where 1e-9 moves no force by more than 4e-4 N (40 m measured) at twice the
     #: cost.
     rtol: float = 1e-9
 
@@ -166,7 +176,7 @@ def _contact_rhs(params):
             HertzLaw.from_params(params))
 
 
-def radau_reference(params, run, rtol=1e-9):
+def stiff_reference(params, run, rtol=1e-9, method=REFERENCE_METHODS[0]):
     """
     Integrate the continuous Hertz model with the engine's inputs; forces at the outputs.
 
@@ -198,10 +208,10 @@ def radau_reference(params, run, rtol=1e-9):
                       for j in range(N_FORCE_OUTPUTS)]
             t_eval = np.union1d(times[wanted][times[wanted] > start], [t1])
             solution = solve_ivp(_rhs(a, b, c_f, d_f, eta, law), (start, t1), state,
-                                 method='Radau', jac=_jacobian(a, b, c_f, d_f, eta, law),
+                                 method=method, jac=_jacobian(a, b, c_f, d_f, eta, law),
                                  rtol=rtol, atol=atol, events=events, t_eval=t_eval)
             if solution.status < 0:
-                raise RuntimeError(f'Radau failed at t = {start} s: {solution.message}')
+                raise RuntimeError(f'{method} failed at t = {start} s: {solution.message}')
             for t, x in zip(solution.t, np.reshape(solution.y, (state.size, -1)).T):
                 index = int(round((t - times[0]) / step))
                 if index % run.substeps == run.substeps - 1 and index > first:
@@ -235,7 +245,7 @@ def _linear_pieces(times, inputs):
 
     Returns (first, last) index pairs: the input is linear in time from ``times[first]`` to
     ``times[last]``. A new piece starts wherever the slope of any wheel's input changes by
-    more than round-off, so no Radau step straddles a kink of the input.
+    more than round-off, so no step of the reference straddles a kink of the input.
     """
     slopes = np.diff(inputs, axis=0) / np.diff(times)[:, None]
     scale = np.max(np.abs(slopes)) if slopes.size else 0.0
@@ -303,9 +313,12 @@ def figures(stamps_ns, forces_n, static_load_n, rate_hz=OUTPUT_RATE_HZ, wheel=0)
     return LawFigures(float(np.sqrt(np.mean(dq * dq))), lost.size / rate_hz, peak)
 
 
-def compare_case(params, name, shortened=False, rtol=None, substeps=None, length_m=None):
+def compare_case(params, name, shortened=False, rtol=None, substeps=None, length_m=None,
+                 method=REFERENCE_METHODS[0]):
     """
     Run a case through both laws and the reference (``length_m``: cut the run to that).
+
+    ``method``: the reference's integrator, one of :data:`REFERENCE_METHODS`.
 
     Returns
     -------
@@ -322,7 +335,8 @@ def compare_case(params, name, shortened=False, rtol=None, substeps=None, length
     linear = run_engine(params, case, 'linear', substeps)
     if not np.array_equal(hertz.stamps_ns, linear.stamps_ns):
         raise RuntimeError('the two laws gave different output instants')
-    reference, intervals = radau_reference(params, hertz, case.rtol if rtol is None else rtol)
+    reference, intervals = stiff_reference(params, hertz, case.rtol if rtol is None else rtol,
+                                           method)
     q0 = float(params.static_wheel_load_n)
     return {'case': case, 'linear': figures(linear.stamps_ns, linear.forces_n, q0),
             'hertz': figures(hertz.stamps_ns, hertz.forces_n, q0),

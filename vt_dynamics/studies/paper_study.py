@@ -279,7 +279,7 @@ def run_study(plan=StudyPlan(), progress=None):
         p2_result = p2_case(params)
     hertz = None
     if plan.hertz:
-        # The Hertz contact cases (issue 23): Radau through lift-offs, about a minute.
+        # The Hertz contact cases (issue 23): a stiff reference (LSODA) through lift-offs.
         hertz = hertz_cases(params, report)
     return StudyResult(params, track, int(n_points), reference_sigma, tuple(curves), crossings,
                        p2_result, hertz)
