@@ -37,7 +37,7 @@ MAY_IMPORT = {
     'studies': _BASE | {'model', 'engine', 'analysis'},
     'io': _BASE | {'model', 'engine', 'analysis', 'estimation'},
     'fleet': _BASE | {'model', 'engine', 'analysis', 'estimation', 'studies', 'io'},
-    'ros': _BASE | {'model', 'engine', 'analysis', 'io'},
+    'ros': _BASE | {'model', 'engine', 'analysis', 'estimation', 'io'},
     'nodes': _BASE | {'model', 'engine', 'analysis', 'estimation', 'io', 'ros'},
     'cli': _BASE | {'model', 'engine', 'analysis', 'estimation', 'studies', 'io', 'fleet', 'ros',
                     'nodes'},

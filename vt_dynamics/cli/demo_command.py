@@ -16,6 +16,7 @@ Parsing, checks and printing only: the run is :func:`vt_dynamics.ros.demo_run.ru
 """
 
 from dataclasses import replace
+import json
 import math
 import os
 import random
@@ -148,12 +149,18 @@ def _settings(args):
                         args.view_port if args.view else None)
 
 
-def _run_estimate(args, settings):
-    from vt_dynamics.cli.estimate_demo import run_estimate_demo
+def _run_estimate(settings):
+    from vt_dynamics.ros.demo_run import DemoError
     from vt_dynamics.ros.domain import isolated_ros_env, use_localhost_discovery
+    from vt_dynamics.ros.estimate_demo import run_estimate_demo
     use_localhost_discovery()
-    return run_estimate_demo(args, settings.duration_s, settings.speed_kmh, settings.time_scale,
-                             isolated_ros_env(settings.domain_id))
+    try:
+        result = run_estimate_demo(settings, isolated_ros_env(settings.domain_id), _say)
+    except DemoError as exc:
+        raise CliError(str(exc)) from None
+    print(f'report: {result.png_path}\nsummary: {result.summary_path}\n'
+          + json.dumps(result.summary, indent=1), flush=True)
+    return 0
 
 
 def run_demo(args):
@@ -169,7 +176,7 @@ def run_demo(args):
     print(f'ROS_DOMAIN_ID={domain_id} ({origin}), ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: '
           'watch from another terminal with the same settings', flush=True)
     if args.estimate:
-        return _run_estimate(args, settings)
+        return _run_estimate(settings)
     try:
         result = run(settings, _Screen(settings.speed_kmh, settings.track).draw, _say)
     except DemoError as exc:

@@ -6,11 +6,9 @@ same :class:`.estimation.kalman.TrackEstimator` calls as the live ``track_estima
 ``estimate-study`` makes the validation table with known truth.
 """
 
-import json
 import sys
 
 from vt_dynamics.cli.main import CliError
-from vt_dynamics.files import atomic_write
 from vt_dynamics.model.parameters import VehicleTrackParameters
 
 
@@ -47,9 +45,9 @@ def _floats(text, name):
 
 def run_study_command(args):
     """Run the validation study and write its table."""
-    from vt_dynamics.estimation.report import study_cases, study_markdown
+    from vt_dynamics.estimation.report import (run_validation_study, study_cases,
+                                               write_validation_study)
     from vt_dynamics.estimation.sensors import sensor_subset
-    from vt_dynamics.estimation.validation import validate
     subsets = tuple(part.strip() for part in args.sensors.split(',') if part.strip())
     for subset in subsets:
         sensor_subset(subset)
@@ -58,19 +56,14 @@ def run_study_command(args):
                        'support and one 200 m window)')
     cases = study_cases(args.length_m, _floats(args.speeds_kmh, 'speeds-kmh'),
                         _floats(args.noise_mps2, 'noise-mps2'), subsets)
-    params = VehicleTrackParameters()
-    results = []
-    for number, case in enumerate(cases, 1):
-        print(f'estimate-study: case {number}/{len(cases)}: {case}', file=sys.stderr)
-        results.append(validate(params, case))
+
+    def progress(number, total, case):
+        print(f'estimate-study: case {number}/{total}: {case}', file=sys.stderr)
+    results = run_validation_study(cases, VehicleTrackParameters(), progress)
     command = 'vt-dynamics estimate-study ' + ' '.join(sys.argv[2:]) if len(
         sys.argv) > 2 else 'vt-dynamics estimate-study'
-    page = study_markdown(results, command)
-    if args.json:
-        atomic_write(args.json, json.dumps(results, indent=1) + '\n')
-    if args.out:
-        atomic_write(args.out, page)
-    else:
+    page = write_validation_study(results, command, args.out, args.json)
+    if not args.out:
         sys.stdout.write(page)
     return 0
 

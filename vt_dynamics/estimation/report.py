@@ -8,7 +8,10 @@ within its 95 % chi-square band (:func:`.validation.nees`).
 
 import json
 
-from .validation import BURN_IN_M, Case, PRIOR_TRUTH_BAND_M
+from vt_dynamics.files import atomic_write
+from vt_dynamics.model.parameters import VehicleTrackParameters
+
+from .validation import BURN_IN_M, Case, PRIOR_TRUTH_BAND_M, validate
 
 #: Targets of the issue.
 D1_STD_TARGET_PCT = 5.0
@@ -91,3 +94,29 @@ def study_markdown(results, command):
         + table_markdown(results)
         + '\n<details><summary>figures (JSON)</summary>\n\n```json\n'
         + json.dumps(results, indent=1) + '\n```\n\n</details>\n')
+
+
+def run_validation_study(cases, params=None, progress=None):
+    """
+    Validate the estimator on every case; return the figures of each, in order.
+
+    ``params`` is the vehicle (default: Table 1 of the paper); ``progress(number, total,
+    case)`` is called before each case (a case takes seconds to minutes).
+    """
+    params = VehicleTrackParameters() if params is None else params
+    results = []
+    for number, case in enumerate(cases, 1):
+        if progress is not None:
+            progress(number, len(cases), case)
+        results.append(validate(params, case))
+    return results
+
+
+def write_validation_study(results, command, out_path=None, json_path=None):
+    """Write the figures (JSON, if ``json_path``) and the page (if ``out_path``); return it."""
+    page = study_markdown(results, command)
+    if json_path:
+        atomic_write(json_path, json.dumps(results, indent=1) + '\n')
+    if out_path:
+        atomic_write(out_path, page)
+    return page

@@ -14,7 +14,8 @@ import numpy as np
 from vt_dynamics import contract
 from vt_dynamics.estimation.stream import EstimatorStream
 from vt_dynamics.io.bags import bag_topics, BagError, BagWriter, iter_raw_messages, typestore
-from vt_dynamics.io.cdr import (CdrError, decode_accel_linear_z, encode_point_stamped,
+from vt_dynamics.io.cdr import (CdrError, decode_accel_linear_z, decode_point_stamped,
+                                decode_wrench_force_z, encode_point_stamped,
                                 encode_wrench_stamped)
 
 #: Sensor name of each input topic as a bag holds it.
@@ -27,6 +28,24 @@ def sensors_in_bag(path):
     """Return the sensor names whose topics the bag holds, in the estimator's order."""
     topics, _ = bag_topics(path)
     return tuple(name for topic, name in BAG_SENSOR_TOPICS.items() if topic in topics)
+
+
+def read_estimates(path):
+    """
+    Return ``{topic: rows}`` of a bag of estimates (PointStamped and WrenchStamped topics).
+
+    ``rows`` is an array of (stamp [ns], point.x, point.z) per message; for a WrenchStamped,
+    (stamp [ns], NaN, force.z).
+    """
+    found = {}
+    for topic, msgtype, _, data in iter_raw_messages(path):
+        if msgtype == contract.FORCE_TYPE:
+            stamp, value = decode_wrench_force_z(data)
+            x = np.nan
+        else:
+            stamp, x, _, value = decode_point_stamped(data)
+        found.setdefault(topic, []).append((stamp, x, value))
+    return {topic: np.array(rows) for topic, rows in found.items()}
 
 
 @dataclass
