@@ -25,8 +25,8 @@ from trajectory_msgs.msg import JointTrajectory
 from vt_dynamics import contract
 from vt_dynamics.analysis.comfort import iso2631_comfort, sperling_ride_quality
 from vt_dynamics.analysis.live_comfort import ComfortWindow, predicted_comfort
-from vt_dynamics.io.cdr import CdrError, decode_acceleration_batch
-from vt_dynamics.ros.streams import StreamReader
+from vt_dynamics.io.cdr import decode_acceleration_batch
+from vt_dynamics.ros.streams import SingleStreamInput
 
 #: Acceleration batch messages taken per pump at most.
 TAKE_BATCH = 1024
@@ -35,6 +35,21 @@ SPEED_TOLERANCE = 1e-3
 #: Rows of the published array.
 ROWS = (contract.COMFORT_AWZ, contract.COMFORT_AWZ_PREDICTED, contract.COMFORT_WZ,
         contract.COMFORT_WZ_PREDICTED)
+
+
+#: Diagnostics key stems of one carbody point's live values: a_wz, its ISO 2631-1 comfort,
+#: Wz and its Sperling ride quality; then those of the predicted values.
+LIVE_KEYS = (contract.COMFORT_AWZ, 'iso2631_comfort', contract.COMFORT_WZ,
+             'sperling_ride_quality')
+PREDICTED_KEYS = (contract.COMFORT_AWZ_PREDICTED, 'iso2631_comfort_predicted',
+                  contract.COMFORT_WZ_PREDICTED, 'sperling_ride_quality_predicted')
+
+
+def _point_values(comfort, index, point, keys):
+    """Return the diagnostics values of carbody point ``index`` of ComfortValues ``comfort``."""
+    a_wz, wz = float(comfort.a_wz_mps2[index]), float(comfort.wz[index])
+    texts = (f'{a_wz:.4f}', iso2631_comfort(a_wz), f'{wz:.3f}', sperling_ride_quality(wz))
+    return {f'{key}_{point}': text for key, text in zip(keys, texts)}
 
 
 class ComfortPrediction:
@@ -88,7 +103,7 @@ class ComfortPrediction:
         self._worker.shutdown(wait=False, cancel_futures=True)
 
 
-class RideComfort:
+class RideComfort(SingleStreamInput):
     """
     Take the acceleration batch, evaluate and publish the comfort, report it in diagnostics.
 
@@ -104,38 +119,22 @@ class RideComfort:
     """
 
     def __init__(self, node, qos, adaptive):
+        super().__init__(node, JointTrajectory, contract.ACCELERATION_BATCH_TOPIC, qos, adaptive)
         self._node = node
-        self._reader = StreamReader(node)
-        self._reader.add(JointTrajectory, contract.ACCELERATION_BATCH_TOPIC, qos, adaptive)
         self._publisher = node.create_publisher(Float64MultiArray, contract.COMFORT_TOPIC, 10)
         self.window = ComfortWindow(node.value('spectrum_window_s'),
                                     node.value('comfort_segment_s'))
         self.prediction = ComfortPrediction()
-        #: Latest live ComfortValues (None until the window is full), steps taken, malformed.
+        #: Latest live ComfortValues (None until the window is full), steps taken, published.
         self.live = None
         self.steps = 0
-        self.malformed = 0
         self.published = 0
-
-    @property
-    def loss(self):
-        """Return the acceleration subscription's loss counter."""
-        return self._reader.loss[0]
-
-    def adapt(self):
-        """Follow the publisher's reliability (see ``StreamReader.adapt``)."""
-        return self._reader.adapt()
 
     def pump(self):
         """Take what is ready (no waiting) into the window."""
-        taken = self._reader.take(0, TAKE_BATCH)
+        taken, batches = self.take_decoded(decode_acceleration_batch, TAKE_BATCH)
         stamps, rows = [], []
-        for data, _lost_before in taken:
-            try:
-                batch_stamps, batch_rows = decode_acceleration_batch(data)
-            except CdrError:
-                self.malformed += 1
-                continue
+        for batch_stamps, batch_rows in batches:
             stamps.extend(batch_stamps)
             rows.extend(batch_rows)
         if stamps:
@@ -143,7 +142,7 @@ class RideComfort:
             finite = np.all(np.isfinite(values), axis=1)
             self.window.update(np.asarray(stamps, dtype=np.int64)[finite], values[finite])
             self.steps += len(stamps)
-        return len(taken)
+        return taken
 
     def update_prediction(self, speed_mps):
         """Ask for the prediction at this speed for the monitor's model, track and band."""
@@ -188,18 +187,9 @@ class RideComfort:
         # The numbers (before the text formatting below) for the monitor's state topic.
         self.state_values = dict(values)
         for index, point in enumerate(contract.CARBODY_POINTS):
-            if live is not None:
-                a_wz, wz = float(live.a_wz_mps2[index]), float(live.wz[index])
-                values[f'{contract.COMFORT_AWZ}_{point}'] = f'{a_wz:.4f}'
-                values[f'iso2631_comfort_{point}'] = iso2631_comfort(a_wz)
-                values[f'{contract.COMFORT_WZ}_{point}'] = f'{wz:.3f}'
-                values[f'sperling_ride_quality_{point}'] = sperling_ride_quality(wz)
-            if predicted is not None:
-                a_wz, wz = float(predicted.a_wz_mps2[index]), float(predicted.wz[index])
-                values[f'{contract.COMFORT_AWZ_PREDICTED}_{point}'] = f'{a_wz:.4f}'
-                values[f'iso2631_comfort_predicted_{point}'] = iso2631_comfort(a_wz)
-                values[f'{contract.COMFORT_WZ_PREDICTED}_{point}'] = f'{wz:.3f}'
-                values[f'sperling_ride_quality_predicted_{point}'] = sperling_ride_quality(wz)
+            for comfort, keys in ((live, LIVE_KEYS), (predicted, PREDICTED_KEYS)):
+                if comfort is not None:
+                    values.update(_point_values(comfort, index, point, keys))
         level, reasons = DiagnosticStatus.OK, []
         if self.prediction.error:
             level = DiagnosticStatus.WARN
@@ -224,4 +214,4 @@ class RideComfort:
     def destroy(self):
         """Stop the prediction worker and destroy the subscription (before the node)."""
         self.prediction.close()
-        self._reader.destroy()
+        super().destroy()

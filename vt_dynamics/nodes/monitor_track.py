@@ -14,14 +14,14 @@ import numpy as np
 
 from vt_dynamics import contract
 from vt_dynamics.analysis.track_quality import TrackQualityEstimator
-from vt_dynamics.io.cdr import CdrError, decode_point_stamped
-from vt_dynamics.ros.streams import StreamReader
+from vt_dynamics.io.cdr import decode_point_stamped
+from vt_dynamics.ros.streams import SingleStreamInput
 
 #: Irregularity samples taken per pump at most.
 TAKE_BATCH = 4096
 
 
-class TrackQualityInput:
+class TrackQualityInput(SingleStreamInput):
     """
     Take the irregularity stream, estimate the D1 standard deviation, publish each window.
 
@@ -35,61 +35,36 @@ class TrackQualityInput:
     """
 
     def __init__(self, node, qos):
-        self._reader = StreamReader(node)
-        self._reader.add(PointStamped, contract.IRREGULARITY_TOPIC, qos, adaptive=True)
+        super().__init__(node, PointStamped, contract.IRREGULARITY_TOPIC, qos, adaptive=True)
         self._publisher = node.create_publisher(PointStamped, contract.TRACK_QUALITY_TOPIC, 10)
         self._logger = node.get_logger()
         self.estimator = TrackQualityEstimator()
-        #: Windows published, the latest one (or None) and the malformed samples dropped.
+        #: Windows published and the latest one (or None).
         self.windows = 0
         self.latest = None
-        self.malformed = 0
-
-    @property
-    def loss(self):
-        """Return the irregularity subscription's loss counter."""
-        return self._reader.loss[0]
-
-    def adapt(self):
-        """Follow the publisher's reliability (see ``StreamReader.adapt``)."""
-        return self._reader.adapt()
 
     def pump(self):
         """Take what is ready (no waiting), feed the estimator, publish completed windows."""
-        taken = self._reader.take(0, TAKE_BATCH)
-        if not taken:
-            return 0
-        stamps, chainage, z_up = [], [], []
-        for data, _lost_before in taken:
-            try:
-                stamp_ns, x_m, _, z_m = decode_point_stamped(data)
-            except CdrError:
-                self.malformed += 1
-                continue
-            stamps.append(stamp_ns)
-            chainage.append(x_m)
-            z_up.append(z_m)
-        if not stamps:
-            return len(taken)
+        taken, samples = self.take_decoded(decode_point_stamped, TAKE_BATCH)
+        if not samples:
+            return taken
+        chainage = [sample[1] for sample in samples]
+        z_up = [sample[3] for sample in samples]
         try:
             windows = self.estimator.update(np.array(chainage), np.array(z_up))
         except ValueError as exc:  # e.g. non-finite input: restart rather than stop
             self._logger.warning(f'track quality: chunk dropped ({exc})',
                                  throttle_duration_sec=5.0)
             self.estimator.reset()
-            return len(taken)
+            return taken
         message = PointStamped()
         message.header.frame_id = contract.TRACK_FRAME
         message.header.stamp.sec, message.header.stamp.nanosec = \
-            contract.ns_to_sec_nanosec(stamps[-1])
+            contract.ns_to_sec_nanosec(samples[-1][0])
         for window in windows:
             message.point.x = 0.5 * (window.window_start_m + window.window_end_m)
             message.point.z = float(window.std_m)
             self._publisher.publish(message)
             self.windows += 1
             self.latest = window
-        return len(taken)
-
-    def destroy(self):
-        """Destroy the subscription (before the node)."""
-        self._reader.destroy()
+        return taken

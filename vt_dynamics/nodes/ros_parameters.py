@@ -129,21 +129,15 @@ def vehicle_parameters_from_node(node, changes=()):
     """
     Build the parameter set from the node's current values with some parameters changed.
 
+    Returns the :class:`VehicleTrackParameters`, or raises :class:`ParameterError` for an
+    invalid combination, as :func:`declare_vehicle_parameters`.
+
     Parameters
     ----------
     node : rclpy.node.Node
         A node on which :func:`declare_vehicle_parameters` was called.
     changes : iterable of rclpy.parameter.Parameter
         New values (e.g. those of an on-set-parameters callback); others are ignored.
-
-    Returns
-    -------
-    VehicleTrackParameters
-
-    Raises
-    ------
-    ParameterError
-        For an invalid combination.
 
     """
     names = vehicle_parameter_names()

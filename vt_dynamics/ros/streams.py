@@ -34,6 +34,7 @@ from rclpy.type_support import check_for_type_support
 
 from vt_dynamics.analysis.sequence import SequenceLossCounter
 from vt_dynamics.contract import NANOSECONDS_PER_SECOND
+from vt_dynamics.io.cdr import CdrError
 
 #: Accepted spellings of the QoS reliability and history options.
 RELIABILITY_POLICIES = {
@@ -352,3 +353,62 @@ class StreamReader:
         self._handles = []
         self._wait_set = None
         self._maybe_more = set()
+
+
+class SingleStreamInput:
+    """
+    One input stream of a node beside its main ones: a :class:`StreamReader` of one topic.
+
+    What the monitor's extra inputs (ride comfort, track quality) share: the subscription's
+    loss counter, following the publisher's reliability, taking decoded messages with the
+    malformed ones counted and dropped, and destroying the subscription.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        The node the subscription belongs to.
+    msg_type : type
+        Message class of the topic.
+    topic : str
+        The topic (relative names resolve in the node's namespace).
+    qos : rclpy.qos.QoSProfile
+        QoS of the subscription.
+    adaptive : bool
+        Follow the publisher's reliability (:meth:`StreamReader.adapt`).
+
+    """
+
+    def __init__(self, node, msg_type, topic, qos, adaptive):
+        self._reader = StreamReader(node)
+        self._reader.add(msg_type, topic, qos, adaptive)
+        #: Messages that did not decode (dropped).
+        self.malformed = 0
+
+    @property
+    def loss(self):
+        """Return the subscription's loss counter."""
+        return self._reader.loss[0]
+
+    def adapt(self):
+        """Follow the publisher's reliability (see ``StreamReader.adapt``)."""
+        return self._reader.adapt()
+
+    def take_decoded(self, decode, limit):
+        """
+        Take what is ready (no waiting), at most ``limit`` messages, and decode each.
+
+        Returns (messages taken, [decode(data) of each that decoded]); a message whose
+        decoding raises :class:`CdrError` is counted in :attr:`malformed`.
+        """
+        taken = self._reader.take(0, limit)
+        decoded = []
+        for data, _lost_before in taken:
+            try:
+                decoded.append(decode(data))
+            except CdrError:
+                self.malformed += 1
+        return len(taken), decoded
+
+    def destroy(self):
+        """Destroy the subscription (before the node)."""
+        self._reader.destroy()
