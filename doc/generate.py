@@ -115,8 +115,8 @@ def option_tables(module):
     Return ``[(table name, defining module, {name: Option})]`` of a node module.
 
     Every module-level dict whose values are all :class:`~vt_dynamics.nodes.options.Option`
-    counts, whatever it is called (``_OPTIONS``, ``PARAMETERS``, ``_PARAMETERS``, an imported
-    ``RATE_OPTIONS``), in the order :func:`declare_options` is called on them.
+    counts, whatever it is called (the node's own ``OPTIONS``, an imported ``RATE_OPTIONS``), in
+    the order :func:`declare_options` is called on them.
     """
     from vt_dynamics.nodes.options import Option
     tables = {}

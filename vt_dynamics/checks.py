@@ -1,5 +1,5 @@
 """
-The one validator family: positive numbers and integers, with a one-line message.
+The one validator family: positive and finite numbers, integers, with a one-line message.
 
 Every layer checks its numeric inputs with these (the physics, the analysis, the command
 line), so a bad value is refused the same way everywhere: a ``ValueError`` naming the value,
@@ -17,14 +17,33 @@ def require_positive(name, value, unit, separator=' = '):
 
     Strings and bools are refused, as they are not numbers a caller means.
     """
-    number = None
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        number = float(value)
-    elif hasattr(value, '__float__') and not isinstance(value, (str, bytes, bool)):
-        number = float(value)  # numpy scalars
+    number = _number(value)
     if number is None or not math.isfinite(number) or number <= 0.0:
-        raise ValueError(f'{name}{separator}{value!r} must be a positive finite number [{unit}]')
+        raise ValueError(f'{name}{separator}{value!r} must be a positive finite number'
+                         + _unit_text(unit))
     return number
+
+
+def require_finite(name, value, unit, separator=' = '):
+    """Return ``value`` as a float if it is a finite number, else raise ValueError."""
+    number = _number(value)
+    if number is None or not math.isfinite(number):
+        raise ValueError(f'{name}{separator}{value!r} must be finite' + _unit_text(unit))
+    return number
+
+
+def _number(value):
+    """Return ``value`` as a float, or None for what is not a number (strings, bools)."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value)
+    if hasattr(value, '__float__') and not isinstance(value, (str, bytes, bool)):
+        return float(value)  # numpy scalars
+    return None
+
+
+def _unit_text(unit):
+    """Return `` [unit]`` for an error message; nothing for a pure number (``''``)."""
+    return f' [{unit}]' if unit else ''
 
 
 def require_int(name, value, minimum=1, separator=' = '):

@@ -106,6 +106,7 @@ def test_params_file_and_override_then_sigint(ros_probe, start_node):
     ({'speed_profile': [0.0, 30.0, 100.0]}, 'speed_profile'),
     ({'speed_profile': [0.0, 30.0, 100.0, -5.0]}, 'speed_profile'),
     ({'time_scale': 0.0}, 'time_scale = 0.0'),
+    ({'wait_for_subscribers': -1}, 'wait_for_subscribers = -1'),
     ({'defect_depth_m': -0.01}, 'defect_depth_m = -0.01'),
     ({'csv_path': 'no/such/profile.csv'}, 'no/such/profile.csv'),
     ({'speed_mps': 70}, 'speed_mps'),

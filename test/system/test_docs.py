@@ -74,12 +74,10 @@ def test_generated_pages_and_readme_blocks_are_current():
 
 
 def test_node_pages_come_from_each_node_s_own_option_table():
-    """The three option-table styles are all read; the contract's topics are all named."""
-    tables = {'dynamics_node': '_OPTIONS', 'irregularity_source': '_PARAMETERS',
-              'force_monitor': 'PARAMETERS'}
-    for node, table in tables.items():
+    """Every node's one OPTIONS table is read; the contract's topics are all named."""
+    for node in ('dynamics_node', 'irregularity_source', 'force_monitor', 'track_estimator'):
         text = (DOC / 'generated' / f'{node}.md').read_text(encoding='utf-8')
-        assert f'The `{table}` table of `vt_dynamics.nodes.{node}`:' in text, node
+        assert f'The `OPTIONS` table of `vt_dynamics.nodes.{node}`:' in text, node
         assert (DOC / 'nodes' / f'{node}.md').read_text(encoding='utf-8').count(
             f'generated/{node}.md') == 1
     monitor = (DOC / 'generated' / 'force_monitor.md').read_text(encoding='utf-8')

@@ -39,7 +39,7 @@ from vt_dynamics.engine.hertz_contact import contact_loss_mask
 from vt_dynamics.io.cdr import AccelTemplate, CdrError, decode_point_stamped
 from vt_dynamics.io.cdr import encode_acceleration_batch, encode_force_batch, WrenchTemplate
 from vt_dynamics.model.parameters import ParameterError
-from vt_dynamics.nodes.options import declare_options, Option
+from vt_dynamics.nodes.options import declare_options, Option, OptionReader
 from vt_dynamics.nodes.parameter_guard import GUARD_OPTIONS, ParameterGuard
 from vt_dynamics.nodes.rate_diagnostics import InputRateDiagnostics, RATE_OPTIONS
 from vt_dynamics.nodes.ros_parameters import declare_vehicle_parameters
@@ -82,7 +82,7 @@ def _qos_options(prefix, topic, keep_all_effect):
 
 
 #: Node options (nodes/options.py).
-_OPTIONS = {
+OPTIONS = {
     'rate_hz': Option(
         1000.0, 'output step rate [Hz]; its period must be whole ns', unit='Hz',
         value_range=(1.0, 100000.0)),
@@ -101,7 +101,8 @@ _OPTIONS = {
     'publish_decimation': Option(
         1, 'publish every Nth output step (stamps stay on the grid) [1]',
         value_range=(1, 1000000)),
-    'diagnostics_period_s': Option(1.0, f'period of the {DIAGNOSTICS_TOPIC} status [s]', unit='s'),
+    'diagnostics_period_s': Option(1.0, f'period of the {DIAGNOSTICS_TOPIC} status [s]', unit='s',
+                                   check='positive'),
     **_qos_options('input', INPUT_TOPIC, 'lossless: a faster writer is held back; with '
                    "'keep_last' a reader a full depth behind loses samples, counted as "
                    'input_lost'),
@@ -111,7 +112,7 @@ _OPTIONS = {
 }
 
 
-class DynamicsNode(Node):
+class DynamicsNode(OptionReader, Node):
     """
     Stream irregularity samples through a :class:`StreamingEngine`; publish the wheel forces.
 
@@ -136,7 +137,7 @@ class DynamicsNode(Node):
     def __init__(self, node_name='dynamics_node', **kwargs):
         super().__init__(node_name, **kwargs)
         params = declare_vehicle_parameters(self, dynamic_ratios=True)
-        declare_options(self, _OPTIONS)
+        declare_options(self, OPTIONS)
         declare_options(self, RATE_OPTIONS)
         self.declare_parameter('static_wheel_load_n', float(params.static_wheel_load_n),
                                ParameterDescriptor(
@@ -154,7 +155,8 @@ class DynamicsNode(Node):
         params = vehicle_parameters_from_node(self)
         self.rates = InputRateDiagnostics(
             self, contract.status_prefix(self.get_namespace(), self.get_name()))
-        option = self._option
+        self.check_options()
+        option = self.option
         limits = InputLimits(
             max_irregularity_m=option('max_irregularity_m'),
             max_speed_mps=option('max_speed_mps'), max_gap_m=option('max_gap_m'),
@@ -168,10 +170,6 @@ class DynamicsNode(Node):
         self.contact_loss_samples = 0
         self._contact_loss_reported = 0
         self.decimation = option('publish_decimation')
-        diagnostics_period_s = option('diagnostics_period_s')
-        if not (math.isfinite(diagnostics_period_s) and diagnostics_period_s > 0.0):
-            raise ValueError(f'diagnostics_period_s = {diagnostics_period_s!r} must be a '
-                             'positive finite number [s]')
         input_qos = stream_qos(option('input_reliability'), option('input_depth'),
                                option('input_history'), 'input')
         output_qos = stream_qos(option('output_reliability'), option('output_depth'),
@@ -234,7 +232,7 @@ class DynamicsNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         # After every declaration and the model's callback: refused changes never reach it.
         self.parameter_guard = ParameterGuard(self)
-        self.create_timer(self._option('diagnostics_period_s'), self._publish_diagnostics)
+        self.create_timer(self.option('diagnostics_period_s'), self._publish_diagnostics)
 
     def _log_ready(self, params):
         self.get_logger().info(
@@ -245,9 +243,6 @@ class DynamicsNode(Node):
             f'(decimation {self.decimation}), static wheel load {params.static_wheel_load_n:.1f}'
             f' N, damping ratios {params.primary_damping_ratio:.4g} / '
             f'{params.secondary_damping_ratio:.4g}')
-
-    def _option(self, name):
-        return self.get_parameter(name).value
 
     @property
     def vehicle_length_m(self):

@@ -38,7 +38,7 @@ from vt_dynamics.nodes.monitor_outputs import MonitorOutputs
 from vt_dynamics.nodes.monitor_prediction import PredictionCache
 from vt_dynamics.nodes.monitor_status import MonitorStatus
 from vt_dynamics.nodes.monitor_track import TrackQualityInput
-from vt_dynamics.nodes.options import declare_options, Option
+from vt_dynamics.nodes.options import declare_options, Option, OptionReader
 from vt_dynamics.nodes.parameter_guard import GUARD_OPTIONS, ParameterGuard
 from vt_dynamics.nodes.rate_diagnostics import InputRateDiagnostics, RATE_OPTIONS
 from vt_dynamics.nodes.ros_parameters import (declare_vehicle_parameters,
@@ -58,10 +58,12 @@ QOS_CHECK_PERIOD_S = 0.5
 TAKE_BATCH = 1024
 
 #: Node options (nodes/options.py).
-PARAMETERS = {
+OPTIONS = {
     'window_s': Option(10.0, 'sliding RMS window [s] of stamps', unit='s'),
-    'publish_hz': Option(1.0, f'rate of {contract.FORCE_TOPIC_FAMILY}/rms [Hz]', unit='Hz'),
-    'spectrum_period_s': Option(5.0, 'wall time between Welch spectra [s]', unit='s'),
+    'publish_hz': Option(1.0, f'rate of {contract.FORCE_TOPIC_FAMILY}/rms [Hz]', unit='Hz',
+                         check='positive'),
+    'spectrum_period_s': Option(5.0, 'wall time between Welch spectra [s]', unit='s',
+                                check='positive'),
     'spectrum_window_s': Option(20.0, 'signal length analysed per spectrum [s]', unit='s'),
     'spectrum_segment_s': Option(2.0, 'Welch segment [s]; bin spacing 1/segment [Hz]', unit='s'),
     'speed_mps': Option(
@@ -74,7 +76,8 @@ PARAMETERS = {
     'wavelength_max_m': Option(
         100.0, 'longest irregularity wavelength of the prediction [m]', unit='m', read_only=False),
     'speed_band_mps': Option(
-        1.0, 'width of the speed bands caching best_primary_damping [m/s]', unit='m/s'),
+        1.0, 'width of the speed bands caching best_primary_damping [m/s]', unit='m/s',
+        check='positive'),
     'total_force_limit_n': Option(
         GMTT0088_WHEEL_FORCE_LIMIT_N, 'limit on Q0 + dQ [N]; default GM/TT0088 322 kN', unit='N',
         read_only=False),
@@ -89,7 +92,7 @@ PARAMETERS = {
     'max_gap_s': Option(
         2.0, 'a forward stamp jump above this is a restart, not a gap [s]', unit='s'),
     'diagnostics_period_s': Option(
-        1.0, f'period of the {DIAGNOSTICS_TOPIC} statuses [s]', unit='s'),
+        1.0, f'period of the {DIAGNOSTICS_TOPIC} statuses [s]', unit='s', check='positive'),
     'input_reliability': Option(
         AUTO_RELIABILITY, "QoS reliability of the force subscriptions: 'auto' (follow the "
         "publisher: best effort when it offers best effort), 'reliable' or 'best_effort'"),
@@ -128,7 +131,7 @@ CHECKED_DYNAMIC = ('track', 'wavelength_min_m', 'wavelength_max_m', 'total_force
                    'dynamic_force_limit_n', 'rms_limit_n', 'warn_fraction', 'stale_timeout_s')
 
 
-class ForceMonitor(Node):
+class ForceMonitor(OptionReader, Node):
     """
     Monitor the four wheel-force streams: RMS, spectra, prediction, limits, diagnostics.
 
@@ -153,7 +156,7 @@ class ForceMonitor(Node):
     def __init__(self, node_name='force_monitor', **kwargs):
         super().__init__(node_name, **kwargs)
         declare_vehicle_parameters(self, dynamic_ratios=True)
-        declare_options(self, PARAMETERS)
+        declare_options(self, OPTIONS)
         declare_options(self, RATE_OPTIONS)
         #: Whether forces are taken and statistics published (always, unless managed).
         self.active = self.build_at_init
@@ -165,11 +168,8 @@ class ForceMonitor(Node):
         self.params = vehicle_parameters_from_node(self)
         self.rates = InputRateDiagnostics(
             self, contract.status_prefix(self.get_namespace(), self.get_name()))
-        value = self.value
-        for name in ('publish_hz', 'spectrum_period_s', 'speed_band_mps',
-                     'diagnostics_period_s'):
-            require_positive(name, value(name), 'Hz' if name.endswith('hz') else (
-                'm/s' if name.endswith('mps') else 's'))
+        self.check_options()
+        value = self.option
         self._check_dynamic({name: value(name) for name in CHECKED_DYNAMIC})
         reliability = reliability_option(value('input_reliability'), 'input_reliability')
         force_qos = stream_qos('reliable' if reliability == AUTO_RELIABILITY else reliability,
@@ -192,7 +192,7 @@ class ForceMonitor(Node):
 
     def _build_inputs(self, force_qos, adaptive):
         """Create the force, track and acceleration streams and the speed subscription."""
-        value = self.value
+        value = self.option
         # Raw CDR taken in bulk with sequence numbers (ros/streams.py): exact loss counts.
         self.forces = StreamReader(self)
         self.batch_input = value('input_topics') == 'batch'
@@ -215,7 +215,7 @@ class ForceMonitor(Node):
 
     def _build_outputs(self, adaptive):
         """Create the output topics, the model follower and the timers; log ready."""
-        value = self.value
+        value = self.option
         self._state = StatePublisher(self, contract.STATE_TOPIC)
         self.outputs = MonitorOutputs(self)
         self._diagnostics_publisher = self.create_publisher(
@@ -253,9 +253,6 @@ class ForceMonitor(Node):
             self.get_logger().info(f'{topic}: subscription switched from {old} to {new} '
                                    'to match the publisher')
 
-    def value(self, name):
-        return self.get_parameter(name).value
-
     @staticmethod
     def _check_dynamic(values):
         """Check the dynamic parameters :data:`CHECKED_DYNAMIC` (``{name: value}``)."""
@@ -278,7 +275,7 @@ class ForceMonitor(Node):
         require_positive('stale_timeout_s', values['stale_timeout_s'], 's')
 
     def _on_set_parameters(self, parameters):
-        values = {name: self.value(name) for name in CHECKED_DYNAMIC}
+        values = {name: self.option(name) for name in CHECKED_DYNAMIC}
         for parameter in parameters:
             if parameter.name in values:
                 values[parameter.name] = parameter.value
@@ -326,8 +323,8 @@ class ForceMonitor(Node):
 
     def _update_prediction(self):
         speed_mps, speed_source = self.current_speed()
-        self._prediction.update(speed_mps, self.value('track'), (
-            self.value('wavelength_min_m'), self.value('wavelength_max_m')))
+        self._prediction.update(speed_mps, self.option('track'), (
+            self.option('wavelength_min_m'), self.option('wavelength_max_m')))
         return speed_mps, speed_source
 
     # ---- input ----
@@ -410,7 +407,7 @@ class ForceMonitor(Node):
     # ---- prediction ----
     def current_speed(self):
         """Return (speed [m/s] or NaN, source) used for the prediction."""
-        configured = self.value('speed_mps')
+        configured = self.option('speed_mps')
         if configured > 0.0:
             return float(configured), 'parameter speed_mps'
         if math.isfinite(self._topic_speed_mps):

@@ -30,21 +30,20 @@ publishing, or exits (code 0) with ``exit_when_done``. Bad parameters exit 1 wit
 ``error: ...``.
 """
 
-import math
 import sys
 import time
 
 from geometry_msgs.msg import PointStamped
 import numpy as np
 from rclpy.duration import Duration
-from rclpy.exceptions import ParameterException, ParameterUninitializedException
+from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from vt_dynamics.contract import IRREGULARITY_TOPIC, NANOSECONDS_PER_SECOND, TRACK_FRAME
 # The profile and its stamps live in the model layer, shared with `vt-dynamics make-profile`.
 from vt_dynamics.model.profile_source import build_profile, build_schedule, relative_stamps_ns
-from vt_dynamics.nodes.options import declare_options, Option
+from vt_dynamics.nodes.options import declare_options, Option, OptionReader
 from vt_dynamics.nodes.parameter_guard import GUARD_OPTIONS, ParameterGuard
 from vt_dynamics.nodes.runner import run_node
 from vt_dynamics.ros.streams import (is_keep_all, publish_until_sent, qos_overriding_options,
@@ -60,7 +59,7 @@ SUBSCRIBER_SETTLE_S = 0.5
 ACK_TIMEOUT_S = 5.0
 
 #: Node options (nodes/options.py); speed_profile has no default and is declared by type.
-_PARAMETERS = {
+OPTIONS = {
     'track': Option('low', "ORE track level of the synthetic profile: 'low' or 'high'"),
     'wavelength_min_m': Option(3.0, 'shortest wavelength of the synthetic profile [m]', unit='m'),
     'wavelength_max_m': Option(100.0, 'longest wavelength of the synthetic profile [m]', unit='m'),
@@ -80,11 +79,12 @@ _PARAMETERS = {
         'piecewise linear; overrides speed_mps when given'),
     'stamp_origin_s': Option(
         -1.0, 'stamp of the first sample [s]; < 0: the ROS clock at start (sim time with '
-        'use_sim_time)', unit='s'),
+        'use_sim_time)', unit='s', check='finite'),
     'time_scale': Option(
         1.0, 'publishing pace against the clock (wall, or sim with use_sim_time; 1 = real '
-        'time, 2 = twice as fast)'),
-    'wait_for_subscribers': Option(0, 'wait for this many matched subscribers before starting'),
+        'time, 2 = twice as fast)', check='positive'),
+    'wait_for_subscribers': Option(0, 'wait for this many matched subscribers before starting',
+                                   check='count'),
     'exit_when_done': Option(False, 'exit (code 0) at the end of the profile instead of idling'),
     'output_reliability': Option('reliable', "QoS reliability: 'reliable' or 'best_effort'"),
     'output_depth': Option(1000, 'QoS keep-last depth [messages]', unit='messages'),
@@ -96,7 +96,7 @@ _PARAMETERS = {
 }
 
 
-class IrregularitySource(Node):
+class IrregularitySource(OptionReader, Node):
     """
     Publish an irregularity profile on ``track/irregularity``, paced against its clock.
 
@@ -116,8 +116,9 @@ class IrregularitySource(Node):
 
     def __init__(self, node_name='irregularity_source', **kwargs):
         super().__init__(node_name, **kwargs)
-        declare_options(self, _PARAMETERS)
-        value = self._value
+        declare_options(self, OPTIONS)
+        self.check_options()
+        value = self.option
         chainage, z_up = build_profile(
             track=value('track'), wavelength_min_m=value('wavelength_min_m'),
             wavelength_max_m=value('wavelength_max_m'), seed=value('seed'),
@@ -127,15 +128,8 @@ class IrregularitySource(Node):
         schedule = build_schedule(value('speed_mps'), value('speed_profile'),
                                   float(chainage[0]))
         time_scale = value('time_scale')
-        if not (math.isfinite(time_scale) and time_scale > 0.0):
-            raise ValueError(f'time_scale = {time_scale!r} must be a positive finite number')
         self.wait_for_subscribers = value('wait_for_subscribers')
-        if self.wait_for_subscribers < 0:
-            raise ValueError(
-                f'wait_for_subscribers = {self.wait_for_subscribers!r} must be >= 0')
         origin_s = value('stamp_origin_s')
-        if not math.isfinite(origin_s):
-            raise ValueError(f'stamp_origin_s = {origin_s!r} must be finite [s]')
         # < 0: the ROS clock when publishing starts (wall time, or bag time with use_sim_time).
         self._origin_ns = (int(round(origin_s * NANOSECONDS_PER_SECOND)) if origin_s >= 0.0
                            else None)
@@ -174,12 +168,6 @@ class IrregularitySource(Node):
         if self.wait_for_subscribers:
             self.get_logger().info(
                 f'waiting for {self.wait_for_subscribers} subscriber(s) on {OUTPUT_TOPIC}')
-
-    def _value(self, name):
-        try:
-            return self.get_parameter(name).value
-        except ParameterUninitializedException:
-            return None
 
     @property
     def published_count(self):

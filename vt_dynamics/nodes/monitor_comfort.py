@@ -110,7 +110,7 @@ class RideComfort(SingleStreamInput):
     Parameters
     ----------
     node : ForceMonitor
-        The monitor (its ``params`` and ``value()`` are read).
+        The monitor (its ``params`` and ``option()`` are read).
     qos : rclpy.qos.QoSProfile
         QoS of the acceleration subscription.
     adaptive : bool
@@ -122,8 +122,8 @@ class RideComfort(SingleStreamInput):
         super().__init__(node, JointTrajectory, contract.ACCELERATION_BATCH_TOPIC, qos, adaptive)
         self._node = node
         self._publisher = node.create_publisher(Float64MultiArray, contract.COMFORT_TOPIC, 10)
-        self.window = ComfortWindow(node.value('spectrum_window_s'),
-                                    node.value('comfort_segment_s'))
+        self.window = ComfortWindow(node.option('spectrum_window_s'),
+                                    node.option('comfort_segment_s'))
         self.prediction = ComfortPrediction()
         #: Latest live ComfortValues (None until the window is full), steps taken, published.
         self.live = None
@@ -147,8 +147,8 @@ class RideComfort(SingleStreamInput):
     def update_prediction(self, speed_mps):
         """Ask for the prediction at this speed for the monitor's model, track and band."""
         node = self._node
-        self.prediction.update(node.params, speed_mps, node.value('track'), (
-            node.value('wavelength_min_m'), node.value('wavelength_max_m')))
+        self.prediction.update(node.params, speed_mps, node.option('track'), (
+            node.option('wavelength_min_m'), node.option('wavelength_max_m')))
 
     def _predicted(self):
         return self.prediction.values(self._node.params)

@@ -41,19 +41,19 @@ class MonitorStatus:
     def limits(self):
         """Return the (total, dynamic, rms) limits of the monitor's parameters."""
         m = self._monitor
-        fraction = m.value('warn_fraction')
-        total = Limit('total vertical wheel force Q0 + dQ', m.value('total_force_limit_n'),
-                      'N', GMTT0088_SOURCE if m.value('total_force_limit_n')
+        fraction = m.option('warn_fraction')
+        total = Limit('total vertical wheel force Q0 + dQ', m.option('total_force_limit_n'),
+                      'N', GMTT0088_SOURCE if m.option('total_force_limit_n')
                       == GMTT0088_WHEEL_FORCE_LIMIT_N else 'configured total_force_limit_n',
                       fraction)
         dynamic = None
-        if m.value('dynamic_force_limit_n') > 0.0:
-            dynamic = Limit('dynamic wheel force |dQ|', m.value('dynamic_force_limit_n'),
+        if m.option('dynamic_force_limit_n') > 0.0:
+            dynamic = Limit('dynamic wheel force |dQ|', m.option('dynamic_force_limit_n'),
                             'N', 'configured dynamic_force_limit_n', fraction)
         rms = None
-        if m.value('rms_limit_n') > 0.0:
-            rms = Limit(f'RMS of dQ over {m.value("window_s"):g} s',
-                        m.value('rms_limit_n'), 'N', 'configured rms_limit_n', fraction)
+        if m.option('rms_limit_n') > 0.0:
+            rms = Limit(f'RMS of dQ over {m.option("window_s"):g} s',
+                        m.option('rms_limit_n'), 'N', 'configured rms_limit_n', fraction)
         return total, dynamic, rms
 
     def axle(self, index, speed_mps, sigma_n, best_ratio):
@@ -134,7 +134,7 @@ class MonitorStatus:
         self._last_report = (now_s, received, gaps, lost, restarts, input_lost)
         rate_hz = (received - received_before) / len(trackers) / max(now_s - since_s, 1e-9)
         silent_s = math.inf if m.last_receive_s is None else now_s - m.last_receive_s
-        stale = silent_s > m.value('stale_timeout_s')
+        stale = silent_s > m.option('stale_timeout_s')
         # Topics with a matched writer: tells "no publisher (yet)" from "a silent publisher".
         n_topics = len(m.forces.topics)
         matched_topics = sum(1 for index in range(n_topics)

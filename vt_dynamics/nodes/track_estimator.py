@@ -30,14 +30,14 @@ from vt_dynamics.estimation.sensors import sensor_subset
 from vt_dynamics.estimation.stream import EstimatorStream
 from vt_dynamics.io.cdr import CdrError, decode_accel_linear_z, encode_point_stamped
 from vt_dynamics.io.cdr import WrenchTemplate
-from vt_dynamics.nodes.options import declare_options, Option
+from vt_dynamics.nodes.options import declare_options, Option, OptionReader
 from vt_dynamics.nodes.ros_parameters import declare_vehicle_parameters
 from vt_dynamics.nodes.ros_parameters import vehicle_parameters_from_node
 from vt_dynamics.nodes.runner import run_node
 from vt_dynamics.ros.streams import stream_qos
 
 #: Node options (nodes/options.py).
-_OPTIONS = {
+OPTIONS = {
     'sensors': Option('all', 'sensors present: a subset name (all, axle_boxes, bogies, carbody, '
                       'bogies_carbody) or comma-separated sensor names'),
     'rate_hz': Option(1000.0, 'sample rate of the accelerations [Hz]', unit='Hz',
@@ -51,7 +51,7 @@ _OPTIONS = {
     'start_chainage_m': Option(0.0, 'odometer chainage of the leading axle at the first '
                                'sample [m]', unit='m'),
     'diagnostics_period_s': Option(1.0, f'period of the {contract.DIAGNOSTICS_TOPIC} status [s]',
-                                   unit='s'),
+                                   unit='s', check='positive'),
     'publish_decimation': Option(
         1, 'publish the per-axle topics every Nth sample (the profile topics always)',
         value_range=(1, 1000000)),
@@ -66,7 +66,7 @@ _OPTIONS = {
 STREAM_DEPTH = 1000
 
 
-class TrackEstimatorNode(Node):
+class TrackEstimatorNode(OptionReader, Node):
     """
     Run :class:`EstimatorStream` on live messages; publish every estimate it returns.
 
@@ -80,9 +80,10 @@ class TrackEstimatorNode(Node):
     def __init__(self, node_name='track_estimator', **kwargs):
         """Declare the parameters, build the estimator, create the topics."""
         super().__init__(node_name, **kwargs)
-        declare_options(self, _OPTIONS)
+        declare_options(self, OPTIONS)
         declare_vehicle_parameters(self)
-        option = self._option
+        self.check_options()
+        option = self.option
         track = option('track')
         try:
             track = float(track)
@@ -104,13 +105,10 @@ class TrackEstimatorNode(Node):
         self.get_logger().info(f'{contract.READY_LOG}track_estimator with {len(sensors)} '
                                f'sensors ({", ".join(sensors)})')
 
-    def _option(self, name):
-        return self.get_parameter(name).value
-
     def _create_topics(self, sensors):
         qos = QoSProfile(depth=STREAM_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
-        input_qos = stream_qos('reliable', self._option('input_depth'),
-                               self._option('input_history'), 'input')
+        input_qos = stream_qos('reliable', self.option('input_depth'),
+                               self.option('input_history'), 'input')
         topic_of = dict(zip(contract.SENSOR_NAMES, contract.SENSOR_TOPICS))
         for name in sensors:
             self.create_subscription(AccelStamped, topic_of[name],
