@@ -40,49 +40,33 @@ def register(subparsers):
     parser.set_defaults(func=run_apply_advice)
 
 
-def _request(target, ratio, key_file):
-    """Return the SetParameters request of the change, signed when a key file is given."""
-    import time as clock
-
-    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-    from rcl_interfaces.srv import SetParameters
-
-    from vt_dynamics.nodes.parameter_guard import NONCE, read_key, sign, SIGNATURE
-
-    parameters = [Parameter(name='primary_damping_ratio', value=ParameterValue(
-        type=ParameterType.PARAMETER_DOUBLE, double_value=float(ratio)))]
+def _read_key(key_file):
+    """Return the secret of ``--key-file`` (None without one); an unfit file is a CliError."""
+    from vt_dynamics.nodes.parameter_guard import read_key
     if key_file is None:
-        return SetParameters.Request(parameters=parameters)
+        return None
     try:
-        key = read_key(key_file)
+        return read_key(key_file)
     except ValueError as exc:
         raise CliError(str(exc).replace('advisor_key_file', '--key-file')) from None
-    nonce = clock.time_ns()
-    signature = sign(key, target, nonce, {'primary_damping_ratio': float(ratio)})
-    parameters += [
-        Parameter(name=NONCE, value=ParameterValue(
-            type=ParameterType.PARAMETER_INTEGER, integer_value=nonce)),
-        Parameter(name=SIGNATURE, value=ParameterValue(
-            type=ParameterType.PARAMETER_STRING, string_value=signature))]
-    return SetParameters.Request(parameters=parameters)
 
 
 def run_apply_advice(args):
     """Set the advised (or the given) primary damping ratio; returns the exit code."""
     import rclpy  # noqa: F401 - first: a missing ROS gives the one-line install hint
+    from vt_dynamics.nodes.parameter_guard import set_parameters_request
     from vt_dynamics.ros.damping_advice import AdviceError, AdviceRequest, apply_advice
-    from vt_dynamics.ros.launch_plan import normalise_namespace
     if not args.timeout > 0.0:
         raise CliError(f'--timeout must be > 0 s, got {args.timeout!r}')
     if args.ratio is not None and not (math.isfinite(args.ratio) and args.ratio > 0.0):
         raise CliError(f'--ratio must be a positive damping ratio, got {args.ratio!r}')
-    target = contract.absolute(args.node, normalise_namespace(args.namespace))
-    _request(target, 1.0, args.key_file)  # an unusable key file fails before any wait
+    key = _read_key(args.key_file)  # an unusable key file fails before any wait
     try:
         result = apply_advice(
             AdviceRequest(args.namespace, args.node, args.monitor, args.ratio, args.timeout,
                           signed=args.key_file is not None),
-            lambda target, ratio: _request(target, ratio, args.key_file))
+            lambda target, ratio: set_parameters_request(
+                target, {'primary_damping_ratio': ratio}, key))
     except AdviceError as exc:
         raise CliError(str(exc)) from None
     print(f'apply-advice: primary_damping_ratio = {result.ratio:.4f} set on {result.target} '

@@ -13,14 +13,13 @@ import time
 
 from vt_dynamics.cli import fleet_process
 from vt_dynamics.cli.main import CliError
-from vt_dynamics.contract import NANOSECONDS_PER_SECOND
 from vt_dynamics.engine import check_substeps, DEFAULT_SUBSTEPS, InputLimits, rate_to_period_ns
 from vt_dynamics.engine.hertz_contact import CONTACT_LAWS
-from vt_dynamics.io.bags import BagWriter, IRREGULARITY_TOPIC, STORAGES, write_irregularity
+from vt_dynamics.io.bags import IRREGULARITY_TOPIC, STORAGES, write_irregularity_bag
 from vt_dynamics.io.processing import EngineSettings, OutputSelection, process_bag
 from vt_dynamics.model.irregularity import write_profile_csv
 from vt_dynamics.model.parameters import VehicleTrackParameters
-from vt_dynamics.model.profile_source import build_profile, build_schedule, relative_stamps_ns
+from vt_dynamics.model.profile_source import build_profile, profile_stamps_ns
 
 
 class Progress:
@@ -118,12 +117,9 @@ def _run_make_profile(args):
         print(f'wrote {chainage.size} samples ({chainage[-1] - chainage[0]:.1f} m) to {out}')
         return 0
     speed = _speed_profile(args.speed_profile) if args.speed_profile else None
-    schedule = build_schedule(args.speed_kmh / 3.6, speed and [v for p in speed for v in p],
-                              float(chainage[0]))
-    origin_ns = int(round(args.stamp_origin_s * NANOSECONDS_PER_SECOND))
-    stamps = origin_ns + relative_stamps_ns(schedule, chainage)
-    with BagWriter(out, storage=args.storage, overwrite=args.overwrite) as bag:
-        write_irregularity(bag, stamps, chainage, z_up, topic=args.topic)
+    stamps = profile_stamps_ns(chainage, args.speed_kmh / 3.6,
+                               speed and [v for p in speed for v in p], args.stamp_origin_s)
+    write_irregularity_bag(out, stamps, chainage, z_up, args.topic, args.storage, args.overwrite)
     duration = (stamps[-1] - stamps[0]) * 1e-9
     print(f'wrote {chainage.size} samples ({chainage[-1] - chainage[0]:.1f} m, '
           f'{duration:.1f} s at the given speed) on {args.topic} to {out}')

@@ -217,6 +217,13 @@ def _as_1d(name, values, dtype, length=None):
     return array
 
 
+def write_irregularity_bag(path, stamps_ns, chainage_m, z_m, topic=IRREGULARITY_TOPIC,
+                           storage='mcap', overwrite=False):
+    """Write a bag of irregularity samples only (:func:`write_irregularity` into a new bag)."""
+    with BagWriter(path, storage=storage, overwrite=overwrite) as bag:
+        write_irregularity(bag, stamps_ns, chainage_m, z_m, topic=topic)
+
+
 def write_irregularity(bag, stamps_ns, chainage_m, z_m, topic=IRREGULARITY_TOPIC,
                        frame_id=contract.TRACK_FRAME):
     """

@@ -131,3 +131,15 @@ def build_schedule(speed_mps, speed_profile, start_chainage_m):
 def relative_stamps_ns(schedule, chainage_m):
     """Return the passing times relative to the first sample [ns], int64, shape (n,)."""
     return np.round(schedule.time_at(chainage_m) * NANOSECONDS_PER_SECOND).astype(np.int64)
+
+
+def profile_stamps_ns(chainage_m, speed_mps, speed_profile, origin_s):
+    """
+    Return the stamps [ns] of a profile passed at a speed, the first at ``origin_s`` [s].
+
+    The speed is ``speed_mps`` [m/s] or the schedule ``speed_profile`` ([x0, v0, x1, v1, ...],
+    as :func:`build_schedule`): the stamps ``make-profile`` writes.
+    """
+    schedule = build_schedule(speed_mps, speed_profile, float(chainage_m[0]))
+    origin_ns = int(round(origin_s * NANOSECONDS_PER_SECOND))
+    return origin_ns + relative_stamps_ns(schedule, chainage_m)

@@ -23,7 +23,7 @@ import hashlib
 import hmac
 import time
 
-from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue, SetParametersResult
 from rcl_interfaces.srv import SetParameters
 
 from vt_dynamics.contract import NANOSECONDS_PER_SECOND
@@ -94,6 +94,30 @@ def signed_text(node_name, nonce, changes):
 def sign(key, node_name, nonce, changes):
     """Return the hex HMAC-SHA256 of :func:`signed_text` under ``key``."""
     return hmac.new(key, signed_text(node_name, nonce, changes), hashlib.sha256).hexdigest()
+
+
+def set_parameters_request(node_name, changes, key=None):
+    """
+    Return the ``SetParameters`` request of ``changes`` for a node, signed if ``key`` is given.
+
+    ``changes`` is ``{parameter name: float}``; ``node_name`` the node's fully qualified name
+    (the signature covers it); signed, the request carries :data:`NONCE` (the wall clock now
+    [ns]) and :data:`SIGNATURE`, for the node's ``~/signed_set_parameters`` service.
+    """
+    parameters = [Parameter(name=name, value=ParameterValue(
+        type=ParameterType.PARAMETER_DOUBLE, double_value=float(value)))
+        for name, value in changes.items()]
+    if key is None:
+        return SetParameters.Request(parameters=parameters)
+    nonce = time.time_ns()
+    signature = sign(key, node_name, nonce, {name: float(value)
+                                             for name, value in changes.items()})
+    parameters += [
+        Parameter(name=NONCE, value=ParameterValue(
+            type=ParameterType.PARAMETER_INTEGER, integer_value=nonce)),
+        Parameter(name=SIGNATURE, value=ParameterValue(
+            type=ParameterType.PARAMETER_STRING, string_value=signature))]
+    return SetParameters.Request(parameters=parameters)
 
 
 class ParameterGuard:
@@ -186,5 +210,5 @@ class ParameterGuard:
         return response
 
 
-__all__ = ['GUARD_OPTIONS', 'MODES', 'NONCE', 'ParameterGuard', 'read_key', 'sign',
-           'SIGNATURE', 'signed_text']
+__all__ = ['GUARD_OPTIONS', 'MODES', 'NONCE', 'ParameterGuard', 'read_key',
+           'set_parameters_request', 'sign', 'SIGNATURE', 'signed_text']
