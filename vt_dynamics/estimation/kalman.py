@@ -26,9 +26,25 @@ integrates. The augmented state is::
   measurements still correct them (state augmentation: the exact fixed-lag smoother for the
   nodes). A node is published once the leading axle is ``smoother_lag_m`` past it.
 - **Biases** are states, constant with a slow random walk; the noise is white per sample.
+- **Steady state (the cost).** At a constant speed the filter is periodic: the node spacing
+  is set at the first sample to a whole number K of sample advances (``K v dt``, the largest
+  not above ``node_spacing_m``), so the axles stand at the same places between nodes every K
+  samples and the covariance recursion converges to a K-periodic solution (the periodic
+  Riccati equation's). The full recursion (covariance of about 150 states per sample) runs
+  from the start; after every node shift its predicted covariance is compared with the one K
+  samples before, each entry scaled by ``sqrt(P_ii P_jj)``; once the largest change is at
+  most ``steady_tolerance``, one more period is run in full and recorded (per phase: the
+  gain, the measurement, output and transition matrices, the output standard deviations,
+  the covariance), and from then on a sample is a few matrix-vector products with the
+  recorded phase's matrices. A speed that differs from the grid's (any change of the float),
+  a missing sensor, or a phase that does not match the record returns to the full recursion,
+  from the recorded covariance of that phase (exact: it is the covariance the full
+  recursion would hold there, to the tolerance), and the detection starts again.
+  ``steady_tolerance = 0`` runs the full recursion at every sample.
 
 One call per sample (:meth:`TrackEstimator.step`) for the live node and the offline command,
-so both give the same bits.
+so both give the same bits (the switch to the steady state depends on the data's stamps,
+values and speeds only).
 """
 
 from dataclasses import dataclass
@@ -47,6 +63,11 @@ from .sensors import sensor_state_space, sensor_subset
 START_DISPLACEMENT_STD = 5e-4
 #: ... and per velocity [m/s or rad/s].
 START_VELOCITY_STD = 1e-2
+#: Default convergence tolerance of the periodic covariance (scaled entries) [-].
+STEADY_TOLERANCE = 1e-4
+#: Longest period [samples] whose recorded matrices are kept (below about 18 km/h at 1 kHz
+#: with 0.5 m nodes the full recursion runs throughout; it is real time there too).
+MAX_STEADY_PERIOD = 100
 
 
 @dataclass(frozen=True)
@@ -79,6 +100,9 @@ class EstimatorConfig:
     input_noise_m : float
         Model error on each axle's input per internal step [m] (the interpolant is not the
         truth's): process noise of the vehicle states.
+    steady_tolerance : float
+        Convergence tolerance of the periodic covariance before the switch to its recorded
+        steady state [-]; 0 runs the full recursion at every sample.
 
     """
 
@@ -93,6 +117,7 @@ class EstimatorConfig:
     node_spacing_m: float = 0.5
     smoother_lag_m: float = 25.0
     input_noise_m: float = 1e-6
+    steady_tolerance: float = STEADY_TOLERANCE
 
     def checked(self):
         """Return the sensor tuple, or raise ValueError naming the first bad field."""
@@ -100,7 +125,8 @@ class EstimatorConfig:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
                 raise ValueError(f'{name} = {value!r} must be a positive finite number')
-        for name in ('bias_walk_mps2', 'smoother_lag_m', 'input_noise_m'):
+        for name in ('bias_walk_mps2', 'smoother_lag_m', 'input_noise_m',
+                     'steady_tolerance'):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
                 raise ValueError(f'{name} = {value!r} must be a finite number >= 0')
@@ -156,6 +182,26 @@ class _Layout:
         self.n = self.node0 + 2 * n_nodes
 
 
+@dataclass
+class _Phase:
+    """One recorded sample of the periodic steady state (see the module docstring)."""
+
+    shifts: int
+    #: Update: x += gain (y - h x[update_columns]).
+    update_columns: np.ndarray
+    h: np.ndarray
+    gain: np.ndarray
+    #: Outputs out x[columns] with their std; transition x_v <- g x[columns].
+    columns: np.ndarray
+    out: np.ndarray
+    std: np.ndarray
+    g: np.ndarray
+    #: Diagonal of the posterior covariance (the published nodes' std), shape (n,).
+    posterior_diagonal: np.ndarray
+    #: Covariance predicted at the end of the sample (to resume the full recursion).
+    p_next: np.ndarray
+
+
 class TrackEstimator:
     """
     The Kalman filter and fixed-lag smoother, one :meth:`step` per sample.
@@ -178,7 +224,8 @@ class TrackEstimator:
         self.substeps = check_substeps(self.config.substeps, self.period_ns)
         self.dt_s = self.period_ns / NANOSECONDS_PER_SECOND
         self._build_model(params)
-        self._build_prior()
+        self.prior = ore_prior(self.config.track, self.config.longest_wavelength_m)
+        self.value_slope = self.prior.value_slope_map
         self.start_chainage_m = float(start_chainage_m)
         self._all_rows = np.arange(len(self.sensors))
         self._instant_fractions = np.arange(self.substeps) / self.substeps
@@ -187,7 +234,12 @@ class TrackEstimator:
         self._row_index = np.arange(4 * self.substeps)[:, None]
         self.samples = 0
         self.skipped_samples = 0
+        #: Samples run with the recorded steady state (the rest: the full recursion).
+        self.steady_samples = 0
         self.started = False
+        self._table = self._recording = self._snapshot = None
+        self._snapshot_sample = 0
+        self._since_shift = 0
 
     def _build_model(self, params):
         step_s = self.dt_s / self.substeps
@@ -212,23 +264,38 @@ class TrackEstimator:
         #: eta (4,) -> the discrete state of the static response (the engine's start).
         self.static_state = m[:, :n] @ static - 0.5 * step_s * continuous.b
 
-    def _build_prior(self):
+    def _build_grid(self, speed):
+        """Node spacing: K sample advances at the first speed (K = 0: no steady state)."""
         cfg = self.config
-        self.prior = ore_prior(cfg.track, cfg.longest_wavelength_m)
-        self.h_m = float(cfg.node_spacing_m)
+        advance = speed * self.dt_s
+        whole = int(math.floor(cfg.node_spacing_m / advance * (1.0 + 1e-12)))
+        self.grid_speed_mps = speed
+        self.h_m = whole * advance if whole >= 1 else float(cfg.node_spacing_m)
+        #: Samples per node spacing at the grid speed when the steady state may be used.
+        self.period_samples = (whole if whole >= 1 and cfg.steady_tolerance > 0.0
+                               and whole <= MAX_STEADY_PERIOD else 0)
         self.phi, self.q_prior = self.prior.transition(self.h_m)
-        self.value_slope = self.prior.value_slope_map
         reach = max(cfg.smoother_lag_m, self.axle_distances_m[-1])
         n_nodes = int(math.ceil(reach / self.h_m)) + 4
         self.layout = _Layout(self.a_sample.shape[0], len(self.sensors), self.prior.n_states,
                               n_nodes)
+        lay = self.layout
+        nodes = lay.node0 + np.arange(2 * lay.n_nodes)
+        #: Row order after a shift: nodes move back by one (two rows); node 0 is recomputed.
+        self._shift_source = np.arange(lay.n)
+        self._shift_source[nodes[2:]] = nodes[:-2]
+        self._new_node = nodes[:2]
+        #: The states whose std decides the convergence (the biases learn as 1/t, slowly).
+        self._steady_rows = np.setdiff1d(np.arange(lay.n), lay.bias)
 
     # --- start ------------------------------------------------------------------------
-    def _start(self, front_m):
+    def _start(self, front_m, speed):
+        self._build_grid(speed)
         lay, ns = self.layout, self.prior.n_states
         self.front_m = front_m
-        #: Chainage of node 0; node i is at front_node_m - i h.
-        self.front_node_m = front_m + self.h_m
+        #: Chainage of node 0; node i is at front_node_m - i h. Half a sample advance off
+        #: the sample instants, so a shift never hangs on the rounding of a tie.
+        self.front_node_m = front_m + self.h_m - 0.5 * speed * self.dt_s
         x = np.zeros(lay.n)
         p = np.zeros((lay.n, lay.n))
         # Joint stationary covariance of the chain: node i is i spacings behind node 0.
@@ -339,25 +406,105 @@ class TrackEstimator:
             raise ValueError(f'speed_mps = {speed_mps!r} must be in (0, 150] m/s')
         self._speed = speed
         if not self.started:
-            self._start(self.start_chainage_m)
-        # The inputs of this sample's instants, with the grid ahead of the coming period.
-        while self.front_m + speed * self.dt_s > self.front_node_m:
-            self._shift()
-        columns, inputs = self._sample_inputs(self.front_m)
+            self._start(self.start_chainage_m, speed)
         present = np.isfinite(y)
         measured = bool(present.all())
-        if measured:
-            self._update(y, columns, inputs[0], self._all_rows)
-        elif present.any():  # a sensor missing from this sample: update with the others
-            self._update(y[present], columns, inputs[0], np.flatnonzero(present))
+        phase = self._steady_phase(speed, measured)
+        if phase is not None:
+            result = self._steady_step(int(stamp_ns), y, phase)
+        else:
+            result = self._full_step(int(stamp_ns), y, present, measured)
         if not measured:
             self.skipped_samples += 1
-        result = self._outputs(int(stamp_ns), columns, inputs[0], measured)
-        self._predict(columns, inputs)
         self.samples += 1
         return result
 
+    def _steady_phase(self, speed, measured):
+        """Return the recorded phase of this sample (grid shifted), or None: full recursion."""
+        if self._table is None:
+            return None
+        index = self._since_shift + 1
+        shifts = int(self.front_m + speed * self.dt_s > self.front_node_m)
+        index = 0 if shifts else index
+        if index < len(self._table) and measured and speed == self.grid_speed_mps:
+            phase = self._table[index]
+            if phase.shifts == shifts:
+                if shifts:
+                    self._shift(covariance=False)
+                self._since_shift = index
+                return phase
+        # Resume the full recursion from the covariance the last sample predicted.
+        self.p = self._table[self._since_shift].p_next.copy()
+        self._table = None
+        return None
+
+    def _steady_step(self, stamp_ns, y, phase):
+        x = self.x
+        x += phase.gain @ (y - phase.h @ x[phase.update_columns])
+        values = phase.out @ x[phase.columns]
+        result = self._result(stamp_ns, values, phase.std, phase.posterior_diagonal, True)
+        x[:self.layout.n_vehicle] = phase.g @ x[phase.columns]
+        self.front_m += self._speed * self.dt_s
+        self.steady_samples += 1
+        return result
+
+    def _full_step(self, stamp_ns, y, present, measured):
+        speed = self._speed
+        shifts = 0
+        # The inputs of this sample's instants, with the grid ahead of the coming period.
+        while self.front_m + speed * self.dt_s > self.front_node_m:
+            self._shift()
+            shifts += 1
+        self._since_shift = 0 if shifts else self._since_shift + 1
+        record = self._watch(shifts, measured, speed)
+        columns, inputs = self._sample_inputs(self.front_m)
+        update = None
+        if measured:
+            update = self._update(y, columns, inputs[0], self._all_rows)
+        elif present.any():  # a sensor missing from this sample: update with the others
+            self._update(y[present], columns, inputs[0], np.flatnonzero(present))
+        active, out, std = self._outputs(columns, inputs[0])
+        result = self._result(stamp_ns, out @ self.x[active], std, np.diag(self.p), measured)
+        g_a = self._predict(active, inputs)
+        if record:
+            self._recording.append(_Phase(shifts, *update, active, out, std, g_a,
+                                          np.diag(self.p).copy(), self.p.copy()))
+        return result
+
+    def _watch(self, shifts, measured, speed):
+        """
+        Detect the periodic steady state at node shifts; returns whether to record this sample.
+
+        A period is K samples at the grid speed, every sample measured; the covariance after
+        a shift is compared with the one a period before (entries scaled by
+        sqrt(P_ii P_jj)); the first converged period is recorded, and the shift that
+        completes the record switches to it (from the next sample).
+        """
+        period = self.period_samples
+        if not (period and measured and speed == self.grid_speed_mps):
+            self._snapshot = self._recording = None
+            return False
+        if shifts:
+            if self._recording is not None:
+                complete = len(self._recording) == period and self._since_shift == 0
+                self._table = self._recording if complete else None
+                self._recording = self._snapshot = None
+                return False
+            if (self._snapshot is not None and self.samples - self._snapshot_sample == period
+                    and self._converged(self._snapshot)):
+                self._recording = []
+            self._snapshot, self._snapshot_sample = self.p.copy(), self.samples
+        return self._recording is not None
+
+    def _converged(self, before):
+        """Whether the standard deviations of the non-bias states changed by <= tolerance."""
+        keep = self._steady_rows
+        now, then = np.diag(self.p)[keep], np.diag(before)[keep]
+        change = np.abs(np.sqrt(now) - np.sqrt(then)) / np.sqrt(np.maximum(now, 1e-300))
+        return float(change.max()) <= self.config.steady_tolerance
+
     def _update(self, y, columns, u_rows, rows):
+        """Measurement update; returns (columns, H, gain) of the update."""
         lay = self.layout
         nv, m = lay.n_vehicle, y.size
         active = np.concatenate([np.arange(nv), lay.bias[rows], columns])
@@ -373,10 +520,13 @@ class TrackEstimator:
         # to 1e6, and an asymmetry left to grow wrecks the filter within tens of samples).
         inverse_factor = np.linalg.inv(np.linalg.cholesky(innovation_cov))
         spread = pht @ inverse_factor.T
-        self.x += spread @ (inverse_factor @ (y - h_a @ self.x[active]))
+        gain = spread @ inverse_factor
+        self.x += gain @ (y - h_a @ self.x[active])
         self.p -= spread @ spread.T
+        return active, h_a, gain
 
-    def _outputs(self, stamp_ns, columns, u_rows, measured):
+    def _outputs(self, columns, u_rows):
+        """Return the columns, the map (8, k) of z under the axles and the forces, their std."""
         lay = self.layout
         nv = lay.n_vehicle
         active = np.concatenate([np.arange(nv), columns])
@@ -384,27 +534,30 @@ class TrackEstimator:
         out[:4, nv:] = -u_rows
         out[4:, :nv] = self.c_force
         out[4:, nv:] = self.d_force @ u_rows
-        values = out @ self.x[active]
         cov = out @ self.p[active][:, active]
         std = np.sqrt(np.maximum(np.einsum('ij,ij->i', cov, out), 0.0))
+        return active, out, std
+
+    def _result(self, stamp_ns, values, std, diagonal, measured):
+        """Return the step's outputs, with the profile nodes final at this sample."""
         profile = []
         while self.next_publish_m <= self.front_m - self.config.smoother_lag_m:
             i = int(round((self.front_node_m - self.next_publish_m) / self.h_m))
-            col = lay.node0 + 2 * i
+            col = self.layout.node0 + 2 * i
             profile.append((self.next_publish_m, self.x[col],
-                            math.sqrt(max(self.p[col, col], 0.0))))
+                            math.sqrt(max(diagonal[col], 0.0))))
             self.next_publish_m += self.h_m
         return EstimateStep(stamp_ns, self.front_m, values[:4], std[:4], values[4:], std[4:],
                             np.array(profile, dtype=float).reshape(-1, 3), measured)
 
-    def _predict(self, columns, inputs):
+    def _predict(self, active, inputs):
+        """Predict over the coming period; returns the vehicle transition on ``active``."""
         lay = self.layout
         nv = lay.n_vehicle
         # x_v <- A^S x_v + sum_i A^(S-1-i) B u_i, u_i = -z under the axles at instant i.
-        active = np.concatenate([np.arange(nv), columns])
         g_a = np.empty((nv, active.size))
         g_a[:, :nv] = self.a_sample
-        g_a[:, nv:] = self.b_sample @ inputs.reshape(-1, columns.size)
+        g_a[:, nv:] = self.b_sample @ inputs.reshape(-1, active.size - nv)
         p = self.p
         fp = g_a @ p[active]
         self.x[:nv] = g_a @ self.x[active]
@@ -415,28 +568,26 @@ class TrackEstimator:
         bias = lay.bias
         p[bias, bias] += self.config.bias_walk_mps2 ** 2 * self.dt_s
         self.front_m += self._speed * self.dt_s
+        return g_a
 
-    def _shift(self):
+    def _shift(self, covariance=True):
         """Enter a new node ahead of node 0 (prior prediction); the oldest node leaves."""
         lay = self.layout
-        nodes = lay.node0 + np.arange(2 * lay.n_nodes)
-        # New order of the rows: nodes shift back by one (two rows); node 0 is recomputed.
-        source = np.arange(lay.n)
-        source[nodes[2:]] = nodes[:-2]
+        source, new = self._shift_source, self._new_node
         f, vs = self.phi, self.value_slope
-        for matrix in ('x', 'p'):
+        for matrix in ('x', 'p') if covariance else ('x',):
             value = getattr(self, matrix)
             shifted = value[source]
             shifted[lay.prior] = f @ value[lay.prior]
-            shifted[nodes[:2]] = vs @ shifted[lay.prior]
+            shifted[new] = vs @ shifted[lay.prior]
             if matrix == 'p':
                 shifted = shifted[:, source]
                 shifted[:, lay.prior] = shifted[:, lay.prior] @ f.T
-                shifted[:, nodes[:2]] = shifted[:, lay.prior] @ vs.T
-                noise_cols = np.concatenate([lay.prior, nodes[:2]])
+                shifted[:, new] = shifted[:, lay.prior] @ vs.T
+                noise_cols = np.concatenate([lay.prior, new])
                 lift = np.vstack([np.eye(f.shape[0]), vs])
                 shifted[np.ix_(noise_cols, noise_cols)] += lift @ self.q_prior @ lift.T
+                # Round-off of the rank-m updates: the shift copies P anyway.
+                shifted = 0.5 * (shifted + shifted.T)
             setattr(self, matrix, shifted)
-        # Round-off of the rank-m updates: the shift copies P anyway.
-        self.p = 0.5 * (self.p + self.p.T)
         self.front_node_m += self.h_m
