@@ -179,3 +179,37 @@ def test_estimator_is_consistent_on_a_profile_from_its_own_prior():
     for key in ('profile_nees', 'axle_nees'):
         mean, low, high, _ = figures[key]
         assert low <= mean <= high, (key, figures[key])
+
+
+@pytest.mark.slow
+def test_steady_state_follows_the_full_recursion_and_leaves_it_for_a_missing_sensor():
+    speed = 300.0 / 3.6  # 6 samples per 0.5 m node spacing
+    truth = simulate_truth(PARAMS, speed, speed * 7.5 + 30.0, seed=5)
+    readings = measured(truth, ALL_SENSORS, 0.02, 0.05, seed=5)
+    readings[6000, 4] = np.nan  # bogie_1 lost once after the switch
+    runs = {}
+    for tolerance in (0.0, 1e-4):
+        estimator = TrackEstimator(PARAMS, EstimatorConfig(steady_tolerance=tolerance))
+        steps = [estimator.step(truth.stamps_ns[k], readings[k], speed) for k in range(7500)]
+        runs[tolerance] = estimator, steps
+    steady, steps = runs[1e-4]
+    full_steps = runs[0.0][1]
+    assert runs[0.0][0].steady_samples == 0 and steady.period_samples == 6
+    # The switch came within the run, left for the lost sensor and came back.
+    assert 1000 < steady.steady_samples < 7500 - 5000
+    assert not steps[6000].measured
+    # Estimates within 2 % of their stated std of the full recursion's, every sample; the
+    # stated std within 1 % (z) and 5 % (forces: their std of about 25 N keeps falling in the
+    # full recursion by 1 % per 3000 samples as the biases are learned, 1/t, when the
+    # steady state has frozen it; measured 3.6 % at most in this run).
+    for name, std_name, rtol in (('irregularity_up_m', 'irregularity_std_m', 0.01),
+                                 ('forces_n', 'forces_std_n', 0.05)):
+        std = np.array([getattr(s, std_name) for s in full_steps])
+        diff = np.array([getattr(a, name) - getattr(b, name) for a, b in zip(steps, full_steps)])
+        assert np.max(np.abs(diff) / std) < 0.02, name
+        stated = np.array([getattr(s, std_name) for s in steps])
+        np.testing.assert_allclose(stated, std, rtol=rtol)
+    profile, full_profile = (np.vstack([s.profile for s in run]) for run in (steps, full_steps))
+    np.testing.assert_array_equal(profile[:, 0], full_profile[:, 0])
+    assert np.max(np.abs(profile[:, 1] - full_profile[:, 1]) / full_profile[:, 2]) < 0.02
+    np.testing.assert_allclose(profile[:, 2], full_profile[:, 2], rtol=0.01)
