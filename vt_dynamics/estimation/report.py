@@ -22,13 +22,42 @@ STUDY_SUBSETS = ('all', 'axle_boxes', 'carbody')
 STUDY_BIAS_MPS2 = 0.05
 
 
+#: What the table says about consistency, written with it (the figures quoted in it from
+#: runs outside the table name their case).
+FINDINGS = """## Findings
+
+- **Why the NEES is below its band on the ORE rows** (the stated sigma too large): the
+  estimator's prior is the ORE PSD times a second-order high-pass at 100 m, which leaves
+  power above 100 m; the ORE profiles stop sharply at 100 m (and at 3 m). Accelerometers do
+  not see those long wavelengths, so the stated sigma of the profile and of the
+  irregularity under the axles carries the prior's uncertainty about them, which the ORE
+  truth does not have. The `prior_ore_band` rows show it: the estimator's own prior
+  restricted to 3-100 m gives NEES as low as the ORE rows, where the full prior (`prior`,
+  1-1000 m) is inside the band. At 250 km/h, 0.02 m/s^2, 900 m (outside the table): the
+  profile NEES was 0.27 with the prior's 3-100 m, 0.36 with 1-100 m, 0.65 (inside its band
+  [0.46, 1.75]) with 3-1000 m, and the profile error 0.17 mm against 0.31 mm RMS: the
+  wavelengths above 100 m make the difference, not those below 3 m. This is a mismatch of
+  the truth with the declared prior, not a defect of the filter or of the NEES (which uses
+  the smoothed covariance for the smoothed nodes and the filtered one for the axles); the
+  prior was not changed towards the number.
+- **The force NEES** is low on every truth (0.56-0.70 on the prior rows): the declared
+  input noise (1 um per axle and internal step) overstates the model error of the
+  interpolated input (see the estimation page).
+- **The steady state.** At a constant speed the estimator switches from the full covariance
+  recursion to its recorded periodic steady state after 250-480 m (estimation page); the
+  figures above are mostly from the steady state. The D1 misses of the 5 % target and the
+  lower D1 correlation with every sensor than with the axle boxes alone are not explained
+  yet.
+"""
+
+
 def study_cases(length_m, speeds=STUDY_SPEEDS_KMH, noise=STUDY_NOISE_MPS2,
                 subsets=STUDY_SUBSETS, seed=1):
-    """Return the study's cases: the grid on ORE truth, then a prior-truth row per speed."""
+    """Return the study's cases: the grid on ORE truth, then prior and prior-band rows."""
     cases = [Case(v, n, s, STUDY_BIAS_MPS2, length_m, seed, 'ore')
              for v in speeds for n in noise for s in subsets]
-    cases += [Case(v, noise[0], subsets[0], STUDY_BIAS_MPS2, length_m, seed, 'prior')
-              for v in speeds]
+    cases += [Case(v, noise[0], subsets[0], STUDY_BIAS_MPS2, length_m, seed, truth)
+              for truth in ('prior', 'prior_ore_band') for v in speeds]
     return cases
 
 
@@ -88,6 +117,6 @@ def study_markdown(results, command):
         'of decorrelated samples; (low) = stated sigma too large, (HIGH) = too small. '
         f'Targets: D1 sigma within {D1_STD_TARGET_PCT:g} %, D1 correlation >= '
         f'{D1_CORRELATION_TARGET}, force RMS within {FORCE_RMS_TARGET_PCT:g} %.\n\n'
-        + table_markdown(results)
+        + table_markdown(results) + '\n' + FINDINGS
         + '\n<details><summary>figures (JSON)</summary>\n\n```json\n'
         + json.dumps(results, indent=1) + '\n```\n\n</details>\n')

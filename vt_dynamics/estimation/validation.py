@@ -20,7 +20,10 @@ noise and a bias, the estimator runs on them, and its outputs are compared with 
 Two kinds of truth: ``'ore'``, the project's ORE profiles (3-100 m, the band the paper and
 the irregularity source use), and ``'prior'``, a profile drawn from the estimator's own
 declared prior (:mod:`.prior`) over 1-1000 m, on which a correct filter must be consistent:
-it separates the filter's own consistency from the prior's mismatch with the ORE profiles.
+it separates the filter's own consistency from the prior's mismatch with the ORE profiles;
+and ``'prior_ore_band'``, the prior's PSD over the ORE profiles' band only (3-100 m): the same
+truth with the long and short wavelengths the ORE profiles lack removed, which shows how much
+of the ORE rows' low NEES that lack explains.
 """
 
 from dataclasses import dataclass
@@ -31,6 +34,7 @@ from scipy import signal, stats
 
 from vt_dynamics.analysis.track_quality import d1_filter_taps, d1_window_std
 from vt_dynamics.model.irregularity import OreProfile
+from vt_dynamics.model.ore import DEFAULT_WAVELENGTH_BAND_M
 
 from .kalman import EstimatorConfig, TrackEstimator
 from .prior import ore_prior
@@ -158,12 +162,13 @@ def validate(params, case, config=None):
     if config is None:
         config = EstimatorConfig(sensors=sensors, noise_mps2=case.noise_mps2)
     profile = None
-    if case.truth == 'prior':
+    bands = {'prior': PRIOR_TRUTH_BAND_M, 'prior_ore_band': DEFAULT_WAVELENGTH_BAND_M}
+    if case.truth in bands:
         profile = prior_profile(case.length_m, ore_prior(config.track,
                                                          config.longest_wavelength_m),
-                                case.seed)
+                                case.seed, bands[case.truth])
     elif case.truth != 'ore':
-        raise ValueError(f"truth = {case.truth!r} must be 'ore' or 'prior'")
+        raise ValueError(f"truth = {case.truth!r} must be 'ore', 'prior' or 'prior_ore_band'")
     truth = simulate_truth(params, speed, case.length_m, case.seed, profile=profile)
     readings = measured(truth, sensors, case.noise_mps2, case.bias_mps2, case.seed)
     start = float(truth.front_chainage_m[0])
