@@ -40,12 +40,15 @@ FINDINGS = """## Findings
   the truth with the declared prior, not a defect of the filter or of the NEES (which uses
   the smoothed covariance for the smoothed nodes and the filtered one for the axles); the
   prior was not changed towards the number.
-- **The force NEES** is low on every truth (0.56-0.70 on the prior rows): the declared
+- **The force NEES** is low on every truth (0.54-0.62 on the prior rows): the declared
   input noise (1 um per axle and internal step) overstates the model error of the
   interpolated input (see the estimation page).
 - **The steady state.** At a constant speed the estimator switches from the full covariance
   recursion to its recorded periodic steady state after 250-480 m (estimation page); the
-  figures above are mostly from the steady state. The D1 misses of the 5 % target and the
+  figures above are mostly from the steady state. Against the full recursion at every sample
+  with 0.5 m nodes (the table before the steady state, same cases): the D1 sigma errors
+  changed by -0.13 to +0.19 percentage points, the D1 correlations by at most 0.0003, the
+  force RMS errors by at most 1.3 points on the carbody rows (0.01 elsewhere). The D1 misses of the 5 % target and the
   lower D1 correlation with every sensor than with the axle boxes alone are not explained
   yet.
 """
