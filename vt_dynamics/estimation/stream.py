@@ -30,6 +30,8 @@ from .kalman import TrackEstimator
 
 #: Longest run of lost samples bridged by prediction [s]; a longer one restarts the filter.
 MAX_PREDICTED_GAP_S = 0.2
+#: The latest stamp of a sensor that has sent nothing yet (before every stamp) [ns].
+NO_STAMP = -2 ** 63
 
 
 class EstimatorStream:
@@ -51,8 +53,9 @@ class EstimatorStream:
         self.period_ns = self.estimator.period_ns
         self._pending = {}
         self._pending_stamps = []
-        #: Latest stamp received from each sensor, or None.
-        self._latest = [None] * len(self.sensors)
+        self._index = {name: i for i, name in enumerate(self.sensors)}
+        #: Latest stamp received from each sensor (NO_STAMP: none yet).
+        self._latest = [NO_STAMP] * len(self.sensors)
         self._speed_stamps, self._speeds = [], []
         self.last_stamp_ns = None
         self.counts = {'late': 0, 'before_speed': 0, 'bridged': 0, 'restarts': 0,
@@ -60,7 +63,7 @@ class EstimatorStream:
 
     def add_acceleration(self, sensor, stamp_ns, value_mps2):
         """Take one sensor's reading [m/s^2, up]; returns the estimates now ready (list)."""
-        index = self.sensors.index(sensor)
+        index = self._index[sensor]
         stamp = int(stamp_ns)
         if self.last_stamp_ns is not None and stamp <= self.last_stamp_ns:
             self.counts['late'] += 1
@@ -70,8 +73,11 @@ class EstimatorStream:
             row = self._pending[stamp] = np.full(len(self.sensors), np.nan)
             bisect.insort(self._pending_stamps, stamp)
         row[index] = float(value_mps2)
-        if self._latest[index] is None or stamp > self._latest[index]:
+        if stamp > self._latest[index]:
             self._latest[index] = stamp
+        # Only a sample at or before the oldest latest stamp can be ready.
+        if min(self._latest) < self._pending_stamps[0]:
+            return []
         return self._drain()
 
     def add_speed(self, stamp_ns, speed_mps):
@@ -89,11 +95,14 @@ class EstimatorStream:
     def _ready(self, stamp):
         if not self._speed_stamps or self._speed_stamps[-1] < stamp:
             return False
-        values = self._pending[stamp]
         # Each topic arrives in order (reliable DDS, a bag's log order): a sensor that has
         # sent a later stamp will not send this one. Arrival order across topics does not
         # matter, so live and offline take the same samples with the same values.
-        return all(math.isfinite(value) or (latest is not None and latest > stamp)
+        oldest = min(self._latest)
+        if oldest != stamp:  # every sensor past the stamp, or one not there yet
+            return oldest > stamp
+        values = self._pending[stamp]
+        return all(math.isfinite(value) or latest > stamp
                    for value, latest in zip(values, self._latest))
 
     def _drain(self):
@@ -109,6 +118,8 @@ class EstimatorStream:
                 self.counts['incomplete'] += 1
             out.extend(self._take(stamp, values, self._speeds[index]))
         # Speeds older than the one in use are no longer needed.
+        if not out:
+            return out
         keep = max(0, bisect.bisect_right(self._speed_stamps, self.last_stamp_ns or 0) - 1)
         del self._speed_stamps[:keep], self._speeds[:keep]
         return out
