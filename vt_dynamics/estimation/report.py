@@ -48,9 +48,32 @@ FINDINGS = """## Findings
   figures above are mostly from the steady state. Against the full recursion at every sample
   with 0.5 m nodes (the table before the steady state, same cases): the D1 sigma errors
   changed by -0.13 to +0.19 percentage points, the D1 correlations by at most 0.0003, the
-  force RMS errors by at most 1.3 points on the carbody rows (0.01 elsewhere). The D1 misses of the 5 % target and the
-  lower D1 correlation with every sensor than with the axle boxes alone are not explained
-  yet.
+  force RMS errors by at most 1.3 points on the carbody rows (0.01 elsewhere).
+- **More sensors, lower D1 correlation** (not explained yet, narrowed down). At 250 km/h,
+  900 m, seed 1 (outside the table), the RMS of the D1-filtered (3-25 m) profile error was
+  0.019 mm with the axle boxes alone and 0.065-0.076 mm as soon as any bogie or carbody
+  sensor is added (all 0.065, axle boxes + bogies 0.076, axle boxes + carbody 0.071,
+  bogies + carbody without axle boxes 0.067), in every sub-band (3-8 m: 0.008 against
+  0.034 mm; 15-25 m: 0.017 against 0.058 mm), with the estimate's D1 sigma 1.9-2.4 % too
+  large against 1.4 % too small; while the error above 25 m falls from 0.41 to 0.14-0.16 mm.
+  It is not the sensor noise: at a tenth of it (0.002 m/s^2, declared and applied) the D1
+  error is 0.063 mm (all) and 0.019 mm (axle boxes). It is not the sensor rows: the
+  estimator's own discrete model driven by the truth's exact profile reproduces the
+  engine's accelerations within 0.0001-0.0007 m/s^2 RMS at the bogies and the carbody
+  (0.004 at the axle boxes, the engine's spline input), far below the noise. It comes with
+  the wavelengths above 25 m being pinned down: the axle boxes alone with a tenth of the
+  declared input noise (1e-7 m) at 160 km/h go the same way (error above 25 m 0.68 ->
+  0.19 mm, D1 error 0.053 -> 0.084 mm, D1 sigma ratio 0.94 -> 1.026), while every sensor
+  at 250 km/h hardly moves with it (0.065 -> 0.063 mm). So the D1 band takes an error of
+  about 0.06-0.08 mm (and 2 % too much D1 sigma) whenever the long wavelengths are
+  estimated well; why the long-wavelength information leaks into 3-25 m is open.
+- **The D1 misses of the 5 % target** (the largest deviation over about 30 overlapping
+  200 m windows): with the axle boxes alone at 160 km/h (7.5-7.6 %) the estimate's D1 sigma
+  is too small (ratio 0.94 over 900 m, the error mostly at 15-25 m), and not for the noise:
+  0.940 at a tenth of the sensor noise too. The limit there is the declared input noise
+  (with a tenth of it the ratio is 1.026, the case above). The misses with every sensor at
+  0.1 m/s^2 (5.2-5.6 %) and with the carbody are on the too-large side (ratio 1.02 at
+  250 km/h, 0.1 m/s^2, all: the leak above plus noise). Not tuned.
 """
 
 
