@@ -2,8 +2,9 @@
 The live track estimator: measured accelerations and speed in, track and wheel forces out.
 
 A node of its own rather than a mode of the dynamics node: its input (one accelerometer
-stream per sensor plus the speed) and its cost (a Kalman filter of about 150 states, several
-times the forward engine per sample) differ, and as its own process it runs beside a
+stream per sensor plus the speed) and its cost (a Kalman filter of about 150 states: its full
+covariance recursion, about 0.3 ms per sample, until the periodic steady state takes over
+after some hundred metres, then under 20 us) differ, and as its own process it runs beside a
 dynamics node (the demo's ``--estimate``: forward model and estimator side by side) on
 another core. A thin rclpy adapter around :class:`vt_dynamics.estimation.stream.EstimatorStream`,
 the same object ``vt-dynamics estimate`` feeds from a bag: the rules that make a sample
