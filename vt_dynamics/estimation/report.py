@@ -25,13 +25,68 @@ STUDY_SUBSETS = ('all', 'axle_boxes', 'carbody')
 STUDY_BIAS_MPS2 = 0.05
 
 
+#: What the table says about consistency, written with it (the figures quoted in it from
+#: runs outside the table name their case).
+FINDINGS = """## Findings
+
+- **Why the NEES is below its band on the ORE rows** (the stated sigma too large): the
+  estimator's prior is the ORE PSD times a second-order high-pass at 100 m, which leaves
+  power above 100 m; the ORE profiles stop sharply at 100 m (and at 3 m). Accelerometers do
+  not see those long wavelengths, so the stated sigma of the profile and of the
+  irregularity under the axles carries the prior's uncertainty about them, which the ORE
+  truth does not have. The `prior_ore_band` rows show it: the estimator's own prior
+  restricted to 3-100 m gives NEES as low as the ORE rows, where the full prior (`prior`,
+  1-1000 m) is inside the band. At 250 km/h, 0.02 m/s^2, 900 m (outside the table): the
+  profile NEES was 0.27 with the prior's 3-100 m, 0.36 with 1-100 m, 0.65 (inside its band
+  [0.46, 1.75]) with 3-1000 m, and the profile error 0.17 mm against 0.31 mm RMS: the
+  wavelengths above 100 m make the difference, not those below 3 m. This is a mismatch of
+  the truth with the declared prior, not a defect of the filter or of the NEES (which uses
+  the smoothed covariance for the smoothed nodes and the filtered one for the axles); the
+  prior was not changed towards the number.
+- **The force NEES** is low on every truth (0.54-0.62 on the prior rows): the declared
+  input noise (1 um per axle and internal step) overstates the model error of the
+  interpolated input (see the estimation page).
+- **The steady state.** At a constant speed the estimator switches from the full covariance
+  recursion to its recorded periodic steady state after 250-480 m (estimation page); the
+  figures above are mostly from the steady state. Against the full recursion at every sample
+  with 0.5 m nodes (the table before the steady state, same cases): the D1 sigma errors
+  changed by -0.13 to +0.19 percentage points, the D1 correlations by at most 0.0003, the
+  force RMS errors by at most 1.3 points on the carbody rows (0.01 elsewhere).
+- **More sensors, lower D1 correlation** (not explained yet, narrowed down). At 250 km/h,
+  900 m, seed 1 (outside the table), the RMS of the D1-filtered (3-25 m) profile error was
+  0.019 mm with the axle boxes alone and 0.065-0.076 mm as soon as any bogie or carbody
+  sensor is added (all 0.065, axle boxes + bogies 0.076, axle boxes + carbody 0.071,
+  bogies + carbody without axle boxes 0.067), in every sub-band (3-8 m: 0.008 against
+  0.034 mm; 15-25 m: 0.017 against 0.058 mm), with the estimate's D1 sigma 1.9-2.4 % too
+  large against 1.4 % too small; while the error above 25 m falls from 0.41 to 0.14-0.16 mm.
+  It is not the sensor noise: at a tenth of it (0.002 m/s^2, declared and applied) the D1
+  error is 0.063 mm (all) and 0.019 mm (axle boxes). It is not the sensor rows: the
+  estimator's own discrete model driven by the truth's exact profile reproduces the
+  engine's accelerations within 0.0001-0.0007 m/s^2 RMS at the bogies and the carbody
+  (0.004 at the axle boxes, the engine's spline input), far below the noise. It comes with
+  the wavelengths above 25 m being pinned down: the axle boxes alone with a tenth of the
+  declared input noise (1e-7 m) at 160 km/h go the same way (error above 25 m 0.68 ->
+  0.19 mm, D1 error 0.053 -> 0.084 mm, D1 sigma ratio 0.94 -> 1.026), while every sensor
+  at 250 km/h hardly moves with it (0.065 -> 0.063 mm). So the D1 band takes an error of
+  about 0.06-0.08 mm (and 2 % too much D1 sigma) whenever the long wavelengths are
+  estimated well; why the long-wavelength information leaks into 3-25 m is open.
+- **The D1 misses of the 5 % target** (the largest deviation over about 30 overlapping
+  200 m windows): with the axle boxes alone at 160 km/h (7.5-7.6 %) the estimate's D1 sigma
+  is too small (ratio 0.94 over 900 m, the error mostly at 15-25 m), and not for the noise:
+  0.940 at a tenth of the sensor noise too. The limit there is the declared input noise
+  (with a tenth of it the ratio is 1.026, the case above). The misses with every sensor at
+  0.1 m/s^2 (5.2-5.6 %) and with the carbody are on the too-large side (ratio 1.02 at
+  250 km/h, 0.1 m/s^2, all: the leak above plus noise). Not tuned.
+"""
+
+
 def study_cases(length_m, speeds=STUDY_SPEEDS_KMH, noise=STUDY_NOISE_MPS2,
                 subsets=STUDY_SUBSETS, seed=1):
-    """Return the study's cases: the grid on ORE truth, then a prior-truth row per speed."""
+    """Return the study's cases: the grid on ORE truth, then prior and prior-band rows."""
     cases = [Case(v, n, s, STUDY_BIAS_MPS2, length_m, seed, 'ore')
              for v in speeds for n in noise for s in subsets]
-    cases += [Case(v, noise[0], subsets[0], STUDY_BIAS_MPS2, length_m, seed, 'prior')
-              for v in speeds]
+    cases += [Case(v, noise[0], subsets[0], STUDY_BIAS_MPS2, length_m, seed, truth)
+              for truth in ('prior', 'prior_ore_band') for v in speeds]
     return cases
 
 
@@ -91,7 +146,7 @@ def study_markdown(results, command):
         'of decorrelated samples; (low) = stated sigma too large, (HIGH) = too small. '
         f'Targets: D1 sigma within {D1_STD_TARGET_PCT:g} %, D1 correlation >= '
         f'{D1_CORRELATION_TARGET}, force RMS within {FORCE_RMS_TARGET_PCT:g} %.\n\n'
-        + table_markdown(results)
+        + table_markdown(results) + '\n' + FINDINGS
         + '\n<details><summary>figures (JSON)</summary>\n\n```json\n'
         + json.dumps(results, indent=1) + '\n```\n\n</details>\n')
 
