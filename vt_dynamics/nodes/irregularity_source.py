@@ -55,8 +55,11 @@ PACING_RATE_HZ = 500.0
 #: After the subscribers matched on our side, time for discovery to finish on theirs [s]:
 #: reliable samples sent before that arrive only later, in a burst, by retransmission.
 SUBSCRIBER_SETTLE_S = 0.5
-#: How long to wait at the end for reliable subscribers to acknowledge everything [s].
-ACK_TIMEOUT_S = 5.0
+#: How long to wait at the end for reliable subscribers to acknowledge everything [s]: with
+#: flow control a reader on a loaded machine may be many seconds behind, and what it has not
+#: acknowledged when the writer goes is lost (seen: 852 samples, more than 5 s behind, with
+#: three test workers on 2 cores). The wait ends earlier once no reader is left matched.
+ACK_TIMEOUT_S = 120.0
 
 #: Node options (nodes/options.py); speed_profile has no default and is declared by type.
 OPTIONS = {
@@ -230,8 +233,20 @@ class IrregularitySource(OptionReader, Node):
             f'end of profile: published {self._next} samples up to chainage '
             f'{self._chainage[-1]:.2f} m')
         if self.exit_when_done:
-            self._publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
+            self._wait_for_readers()
         self.done = True
+
+    def _wait_for_readers(self):
+        """Wait until every matched reader acknowledged every sample (or none is left)."""
+        deadline = time.monotonic() + ACK_TIMEOUT_S
+        while not self._publisher.wait_for_all_acked(Duration(seconds=1.0)):
+            if self._publisher.get_subscription_count() == 0:
+                return
+            if time.monotonic() > deadline:
+                self.get_logger().warning(
+                    f'exiting with samples not acknowledged by a reader after '
+                    f'{ACK_TIMEOUT_S:g} s: they are lost to it')
+                return
 
     @property
     def finished(self):
