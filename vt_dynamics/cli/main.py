@@ -30,6 +30,7 @@ SUBCOMMAND_MODULES = (
     'vt_dynamics.cli.advice',
     'vt_dynamics.cli.comfort_command',
     'vt_dynamics.cli.view_command',
+    'vt_dynamics.cli.secure_command',
 )
 
 
