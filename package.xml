@@ -28,6 +28,8 @@
   <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>python3-ruamel.yaml</exec_depend>
   <exec_depend>python3-psutil</exec_depend>
+  <!-- vt-dynamics secure: makes the CA and host certificates with the openssl command -->
+  <exec_depend>openssl</exec_depend>
   <!-- Optional, pip only (rosdep has no key for it): the [viewer] extra, foxglove-sdk, for
        `vt-dynamics view`; without it that command says how to install it. -->
   <!-- Optional, pip: the [fleet] extra, dask, for many-bag processing and sweeps on a

@@ -13,6 +13,7 @@ traffic is readable on b's veth.
 
 import json
 import shutil
+import subprocess
 import sys
 import textwrap
 
@@ -148,3 +149,41 @@ def test_chain_crosses_tls_and_strangers_get_nothing(network, tmp_path):
     assert 'Handshake failed' in started['r'].log_text(), started['r'].log_text()
     # The honest traffic crossed b's veth, none of it readable.
     assert sniffed['frames'] > 500 and sniffed['hits'] == 0, sniffed
+
+
+@pytest.mark.timing  # the demo at real time
+def test_demo_secure_runs_the_chain_over_tls(ros_env, tmp_path):
+    """``demo --secure DIR`` on one host: its children, its listener and a probe over TLS."""
+    if shutil.which('openssl') is None:
+        pytest.skip('the openssl command is needed to make the certificates')
+    # A port of this test's domain: loopback is shared with whatever else runs here.
+    port = 15000 + int(ros_env['ROS_DOMAIN_ID'])
+    init_secure_dir(tmp_path / 'rig', ['a'], '127.0.0.1', port)
+    init_secure_dir(tmp_path / 'rogue', ['r'], '127.0.0.1', port)
+    probes = {name: NodeProcess(sys.executable, ['-c', PROBE, name, 25.0, 'x'],
+                                env=secure_env(ros_env, tmp_path / folder, name),
+                                log_path=tmp_path / f'{name}.log')
+              for name, folder in (('a', 'rig'), ('r', 'rogue'))}
+    try:
+        for probe in probes.values():
+            probe.start()
+        completed = subprocess.run(
+            [console_script('vt-dynamics'), 'demo', '--duration', '5', '--secure',
+             str(tmp_path / 'rig'), '--out', str(tmp_path / 'demo')], env=ros_env,
+            capture_output=True, text=True, timeout=150)
+        for probe in probes.values():
+            assert probe.wait(timeout_s=60.0) == 0, probe.log_text()
+    finally:
+        for probe in probes.values():
+            probe.stop()
+    assert completed.returncode == 0, completed.stderr[-2000:] + completed.stdout[-2000:]
+    assert f'over TLS: the discovery server at 127.0.0.1:{port}' in completed.stdout
+    summary = json.loads((tmp_path / 'demo' / 'demo_summary.json').read_text())
+    assert all(entry['samples'] > 4000 for entry in summary['axles']), summary['axles']
+    report = {name: _report(probe, 'PROBE') for name, probe in probes.items()}
+    print(json.dumps(report))
+    # The chain's forces reach another TLS client of the rig; the stranger gets nothing.
+    assert report['a']['forces'] > 4000 and report['r']['forces'] == 0, report
+    assert report['r']['heard'] == {} and 'r' not in report['a']['heard'], report
+    server_log = (tmp_path / 'demo' / 'logs' / 'discovery_server.log').read_text()
+    assert 'discovery server running' in server_log, server_log

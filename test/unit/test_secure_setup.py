@@ -53,8 +53,8 @@ def test_init_makes_a_ca_host_certificates_and_profiles(tmp_path):
     client = ElementTree.parse(env['FASTRTPS_DEFAULT_PROFILES_FILE']).getroot()
     text = ElementTree.tostring(client, encoding='unicode')
     assert 'CLIENT' in text and DISCOVERY_SERVER_PREFIX in text and '10.1.2.1' in text
-    assert 'VERIFY_FAIL_IF_NO_PEER_CERT' in text and str((tmp_path / 'rig/b/key.pem')
-                                                          .resolve()) in text
+    key = str((tmp_path / 'rig' / 'b' / 'key.pem').resolve())
+    assert 'VERIFY_FAIL_IF_NO_PEER_CERT' in text and key in text
     rtps = client.find(f'.//{NS}participant/{NS}rtps')
     assert rtps.find(f'{NS}useBuiltinTransports').text == 'false'
     server = ElementTree.parse(server_env({}, tmp_path / 'rig')[

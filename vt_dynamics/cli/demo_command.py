@@ -12,6 +12,8 @@ then SIGTERM, then SIGKILL. Then it writes ``demo_report.png`` (force traces and
 axle) and ``demo_summary.json`` into ``--out``, both atomically, and the node logs into
 ``--out/logs``. With ``--view`` it also forwards the vehicle's topics to the Foxglove app
 (``vt-dynamics view`` in the same process, the ``[viewer]`` extra) and prints its ws:// URL.
+With ``--secure DIR`` (``vt-dynamics secure init``) the chain runs over TLS: the demo is the
+folder's first host, starts its discovery server, and other hosts join as its clients.
 Parsing, checks and printing only: the run is :func:`vt_dynamics.ros.demo_run.run_demo`.
 """
 
@@ -57,6 +59,10 @@ def register(subparsers):
     parser.add_argument('--view', action='store_true',
                         help='also serve the topics to the Foxglove app (ws://127.0.0.1:PORT, '
                              'the [viewer] extra; see vt-dynamics view)')
+    parser.add_argument('--secure', default=None, metavar='DIR',
+                        help='the chain over TLS (folder of vt-dynamics secure init; the demo '
+                             'runs as its first host and starts the discovery server); other '
+                             'hosts join with vt-dynamics secure env DIR --host NAME')
     parser.add_argument('--view-port', type=int, default=8765, metavar='PORT',
                         help='WebSocket port of --view (default 8765; 0: any free port)')
     parser.set_defaults(func=run_demo)
@@ -143,9 +149,11 @@ def _settings(args):
     if args.apply_advice_at is not None and not (math.isfinite(args.apply_advice_at)
                                                  and args.apply_advice_at >= 0.0):
         raise CliError(f'--apply-advice-at must be >= 0 s, got {args.apply_advice_at!r}')
+    if args.secure is not None and args.estimate:
+        raise CliError('--secure runs the force chain; it does not go with --estimate')
     return DemoSettings(duration_s, speed_kmh, args.track, time_scale, args.out,
                         args.apply_advice_at, args.lossless,
-                        args.view_port if args.view else None)
+                        args.view_port if args.view else None, secure_dir=args.secure)
 
 
 def _run_estimate(args, settings):
@@ -166,8 +174,17 @@ def run_demo(args):
     os.makedirs(os.path.join(settings.out_dir, 'logs'), exist_ok=True)
     domain_id, origin = _domain_id()
     settings = replace(settings, domain_id=domain_id)
-    print(f'ROS_DOMAIN_ID={domain_id} ({origin}), ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: '
-          'watch from another terminal with the same settings', flush=True)
+    if settings.secure_dir is None:
+        print(f'ROS_DOMAIN_ID={domain_id} ({origin}), ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: '
+              'watch from another terminal with the same settings', flush=True)
+    else:
+        from vt_dynamics.ros.secure_setup import load_secure_dir
+        config = load_secure_dir(settings.secure_dir)  # a bad folder stops before any process
+        address = f"{config['server_address']}:{config['server_port']}"
+        print(f'ROS_DOMAIN_ID={domain_id} ({origin}), over TLS: the discovery server at '
+              f'{address}; watch from another host with eval '
+              f'"$(vt-dynamics secure env {settings.secure_dir} --host NAME)"',
+              flush=True)
     if args.estimate:
         return _run_estimate(args, settings)
     try:

@@ -64,6 +64,8 @@ class DemoSettings:
     view_port: int = None
     #: ROS domain of the chain (None: the environment's).
     domain_id: int = None
+    #: Folder of ``vt-dynamics secure init``: the chain over TLS with a discovery server.
+    secure_dir: str = None
 
     def log(self, name):
         """Return the log file of one process."""
@@ -219,6 +221,28 @@ class _Advice:
             self.process.stop()
 
 
+def _secure_envs(env, settings):
+    """
+    Return the chain's environment over TLS and the discovery server's process (not started).
+
+    The demo runs on the folder's first host, the server's. This process's own participants
+    (the listener, the view) take the same client profile through ``os.environ``, read when
+    rclpy creates the first one.
+    """
+    from vt_dynamics.ros.secure_setup import (CLEARED_VARIABLES, load_secure_dir, secure_env,
+                                              server_env)
+    host = load_secure_dir(settings.secure_dir)['server_host']
+    client = secure_env(env, settings.secure_dir, host)
+    for name in CLEARED_VARIABLES:
+        os.environ.pop(name, None)
+    for name in ('FASTRTPS_DEFAULT_PROFILES_FILE', 'ROS_AUTOMATIC_DISCOVERY_RANGE'):
+        os.environ[name] = client[name]
+    server = NodeProcess('vt-dynamics', ['secure', 'server', str(settings.secure_dir)],
+                         env=server_env(env, settings.secure_dir),
+                         log_path=settings.log('discovery_server'))
+    return client, server
+
+
 class _DemoRun:
     """The processes, the listener and the optional view of one demo."""
 
@@ -226,11 +250,16 @@ class _DemoRun:
         self.settings, self.report = settings, report
         use_localhost_discovery()
         self.env = isolated_ros_env(settings.domain_id)
+        server = None
+        if settings.secure_dir is not None:
+            self.env, server = _secure_envs(self.env, settings)
         self.listener = None
         self.view = None
         self.advice = _Advice(settings, self.env, report)
         self.monitor, self.dynamics, self.source = self._processes()
         self.children = [self.monitor, self.dynamics]
+        if server is not None:
+            self.children.insert(0, server)
 
     def _processes(self):
         settings, env = self.settings, self.env
