@@ -21,6 +21,7 @@ import pytest
 from vt_dynamics.ros.domain import isolated_ros_env
 from vt_dynamics.ros.processes import console_script, NodeProcess, ros_args
 from vt_dynamics.ros.secure_setup import init_secure_dir, secure_env, server_env
+from vt_dynamics.ros.tls_profile import stranger_exited
 from vt_dynamics.testing.netns import namespace_support, TwoHostNetwork
 
 SOURCE = {'track': 'low', 'seed': 22, 'spacing_m': 0.25, 'length_m': 300.0,
@@ -129,7 +130,10 @@ def test_chain_crosses_tls_and_strangers_get_nothing(network, tmp_path):
                                        *ros_args(SOURCE)], env['a'])
         assert source.wait(timeout_s=60.0) == 0, source.log_text()
         for name in ('a', 'b', 'r', 'plain', 'sniffer'):
-            assert started[name].wait(timeout_s=PROBE_S + 30.0) == 0, started[name].log_text()
+            code = started[name].wait(timeout_s=PROBE_S + 30.0)
+            log = started[name].log_text()
+            # The plain stranger's own Fast DDS may abort as it exits (tls_profile docs).
+            assert stranger_exited(code, log) if name == 'plain' else code == 0, log
         assert dynamics.is_running() and started['server'].is_running()
     finally:
         for process in started.values():

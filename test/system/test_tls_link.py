@@ -2,21 +2,23 @@
 An encrypted link between the kit's two hosts: Fast DDS TCPv4 with TLS, mutual verification.
 
 Host a listens (TLS server), host b connects (TLS client), builtin transports off. Certificates
-of one CA (made with the ``openssl`` command here; skipped without it): a topic crosses the
-link. A participant on b with a certificate of another CA, or with plain TCP, receives nothing
-of a's topic and cannot inject into it (Fast DDS logs ``Handshake failed: certificate verify
-failed``).
+of one CA (made by :mod:`vt_dynamics.ros.secure_setup` with the ``openssl`` command; skipped
+without it): a topic crosses the link. A participant on b with a certificate of another CA, or
+with plain TCP, receives nothing of a's topic and cannot inject into it (Fast DDS logs
+``Handshake failed: certificate verify failed``). Several processes per host:
+``test_tls_chain.py``.
 """
 
 import shutil
-import subprocess
 import sys
 import textwrap
 
 import pytest
 from vt_dynamics.ros.domain import isolated_ros_env
 from vt_dynamics.ros.processes import NodeProcess
-from vt_dynamics.ros.tls_profile import metatraffic_unicast_port, tls_tcp_profile, TlsFiles
+from vt_dynamics.ros.secure_setup import make_ca, make_host_certificate
+from vt_dynamics.ros.tls_profile import (metatraffic_unicast_port, stranger_exited,
+                                         tls_tcp_profile, TlsFiles)
 from vt_dynamics.testing.netns import namespace_support, TwoHostNetwork
 
 PORT = 5100
@@ -43,25 +45,13 @@ LISTENER = textwrap.dedent("""
 """)
 
 
-def _openssl(*arguments, cwd):
-    subprocess.run(['openssl', *arguments], cwd=cwd, check=True, capture_output=True)
-
-
 def _certificates(folder):
     """Make a CA, hosts a and b signed by it, and host r signed by another CA."""
     for ca in ('ca', 'rogue_ca'):
-        _openssl('ecparam', '-name', 'prime256v1', '-genkey', '-noout', '-out', f'{ca}.key',
-                 cwd=folder)
-        _openssl('req', '-new', '-x509', '-sha256', '-key', f'{ca}.key', '-out', f'{ca}.crt',
-                 '-days', '2', '-subj', f'/CN={ca}', cwd=folder)
+        (folder / ca).mkdir()
+        make_ca(folder / ca, name=ca, days=2)
     for host, ca in (('a', 'ca'), ('b', 'ca'), ('r', 'rogue_ca')):
-        _openssl('ecparam', '-name', 'prime256v1', '-genkey', '-noout', '-out', f'{host}.key',
-                 cwd=folder)
-        _openssl('req', '-new', '-sha256', '-key', f'{host}.key', '-out', f'{host}.csr',
-                 '-subj', f'/CN=host_{host}', cwd=folder)
-        _openssl('x509', '-req', '-in', f'{host}.csr', '-CA', f'{ca}.crt', '-CAkey',
-                 f'{ca}.key', '-CAcreateserial', '-out', f'{host}.crt', '-days', '2',
-                 '-sha256', cwd=folder)
+        make_host_certificate(folder / ca, folder / host, f'host_{host}', days=2)
 
 
 @pytest.fixture
@@ -82,8 +72,8 @@ def _run_pair(network, folder, server_script, client_script, client_host):
     for name in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_STATIC_PEERS',
                  'FASTDDS_BUILTIN_TRANSPORTS'):
         base.pop(name, None)
-    files = {host: TlsFiles(str(folder / f'{host}.key'), str(folder / f'{host}.crt'),
-                            str(folder / ('rogue_ca.crt' if host == 'r' else 'ca.crt')))
+    files = {host: TlsFiles(*(str(folder / host / name)
+                              for name in ('key.pem', 'cert.pem', 'ca.crt')))
              for host in 'abr'}
     server_xml = folder / 'a.xml'
     server_xml.write_text(tls_tcp_profile(files['a'], 'SERVER', listening_port=PORT))
@@ -103,8 +93,13 @@ def _run_pair(network, folder, server_script, client_script, client_host):
             side, [sys.executable, '-c', script, duration])[1:], env=env,
             log_path=folder / f'{side}-{client_host}.log').start())
     try:
-        for process in processes:
-            assert process.wait(timeout_s=40.0) == 0, process.log_text()
+        for process, host in zip(processes, ('a', client_host)):
+            code = process.wait(timeout_s=40.0)
+            if host == 'plain':
+                # The stranger's own Fast DDS may abort as it exits (tls_profile docs).
+                assert stranger_exited(code, process.log_text()), process.log_text()
+            else:
+                assert code == 0, process.log_text()
     finally:
         for process in processes:
             process.stop()

@@ -30,3 +30,15 @@ def test_demo_rejects_bad_arguments(tmp_path):
          '--out', str(tmp_path)], capture_output=True, text=True, timeout=30)
     assert completed.returncode == 1
     assert completed.stderr.startswith('error: --speed-kmh')
+
+
+def test_demo_secure_needs_a_secure_folder(tmp_path):
+    for extra, message in (([], 'is not a secure folder'), (['--estimate'], 'does not go with')):
+        completed = subprocess.run(
+            [console_script('vt-dynamics'), 'demo', '--secure', str(tmp_path / 'none'), *extra,
+             '--out', str(tmp_path / 'out')], capture_output=True, text=True, timeout=30)
+        assert completed.returncode == 1, completed.stdout
+        assert completed.stderr.count('\n') == 1 and message in completed.stderr, \
+            completed.stderr
+        # Nothing started: no node log was written.
+        assert not list((tmp_path / 'out').glob('logs/*.log'))

@@ -26,6 +26,17 @@ from xml.sax.saxutils import escape
 DISCOVERY_SERVER_PREFIX = '44.53.00.5f.45.50.52.4f.53.49.4d.41'
 
 
+#: What Fast DDS 2.14.5 prints when a plain-TCP participant aborts at its exit after a TLS peer
+#: refused it (asio's ``local_endpoint`` on a socket already closed; SIGABRT). Seen once in
+#: three runs of ``test/system/test_tls_link.py``, only in the stranger's process.
+PLAIN_CLIENT_ABORT = 'local_endpoint: Bad file descriptor'
+
+
+def stranger_exited(returncode, log):
+    """Tell whether a refused participant ended as it may: 0, or that abort at its exit."""
+    return returncode == 0 or (returncode == -6 and PLAIN_CLIENT_ABORT in log)
+
+
 def metatraffic_unicast_port(domain_id, participant_id=0):
     """Return the RTPS logical port of a participant's discovery traffic (the port mapping)."""
     return 7400 + 250 * int(domain_id) + 10 + 2 * int(participant_id)
