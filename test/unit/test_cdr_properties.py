@@ -9,6 +9,7 @@ import math
 import struct
 
 from hypothesis import assume, given, strategies as st
+import numpy as np
 import pytest
 
 from vt_dynamics.contract import NANOSECONDS_PER_SECOND
@@ -114,3 +115,36 @@ def test_point_stamped_round_trip(stamp_ns, x, y, z, frame_id):
 def test_templates_round_trip(template, decode, stamp_ns, value):
     got_stamp, got_value = decode(template.encode(stamp_ns, value))
     assert got_stamp == stamp_ns and _same_double(got_value, value)
+
+
+@pytest.mark.parametrize('encode, names, field, values_struct', [
+    (cdr.encode_force_batch, cdr.BATCH_AXLE_NAMES, cdr.EFFORT, cdr._FOUR_DOUBLES),
+    (cdr.encode_acceleration_batch, cdr.BATCH_CARBODY_NAMES, cdr.ACCELERATIONS,
+     cdr._THREE_DOUBLES)])
+@given(data=st.data())
+def test_batch_layout_encoders_write_the_field_by_field_bytes(encode, names, field,
+                                                              values_struct, data):
+    # The precomputed layouts (one struct up to _STRUCT_MAX_POINTS points, a numpy record
+    # array beyond) must give the reference encoder's bytes for lists and arrays alike, for
+    # any frame id (it moves the points' alignment).
+    n = data.draw(st.integers(1, 2 * cdr._STRUCT_MAX_POINTS + 3))
+    steps = data.draw(st.lists(st.integers(0, 10 ** 10), min_size=n, max_size=n))
+    first = data.draw(STAMPS_NS)
+    stamps = [first + sum(steps[1:k + 1]) for k in range(n)]
+    assume(stamps[-1] - first < 2 ** 31 * NANOSECONDS_PER_SECOND and stamps[-1] < 2 ** 63)
+    rows = data.draw(st.lists(st.tuples(*[DOUBLES] * len(names)), min_size=n, max_size=n))
+    frame_id = data.draw(st.text(max_size=12))
+    expected = cdr._encode_trajectory_batch_generic(stamps, rows, names, field, values_struct,
+                                                    frame_id)
+    assert encode(stamps, rows, frame_id=frame_id) == expected
+    assert encode(np.array(stamps, dtype=np.int64), np.array(rows, dtype=float),
+                  frame_id=frame_id) == expected
+
+
+def test_batch_encoders_refuse_a_stamp_span_beyond_int32_seconds_as_before():
+    # time_from_start is int32 seconds: the numpy path must not wrap where struct raised.
+    for n in (2, 3 * cdr._STRUCT_MAX_POINTS):
+        stamps = np.zeros(n, dtype=np.int64)
+        stamps[-1] = 2 ** 31 * NANOSECONDS_PER_SECOND
+        with pytest.raises(struct.error):
+            cdr.encode_force_batch(stamps, np.zeros((n, 4)))

@@ -336,14 +336,8 @@ def _put_string(buffer, text):
     buffer.extend(data)
 
 
-def _encode_trajectory_batch(stamps_ns, rows, names, field, values_struct, frame_id):
-    """
-    Serialise steps as a ``JointTrajectory``: one point per step, the values in one sequence.
-
-    ``field`` is the point's sequence that holds the values (0 positions, 1 velocities,
-    2 accelerations, 3 effort); the others are empty. ``header.stamp`` is the first step's
-    stamp, each point's ``time_from_start`` the step's stamp minus it (exact integer ns).
-    """
+def _encode_trajectory_batch_generic(stamps_ns, rows, names, field, values_struct, frame_id):
+    """Serialise a batch field by field (the reference layout; see _BatchLayout)."""
     first = int(stamps_ns[0])
     buffer = bytearray(_LITTLE + b'\x00\x00')
     buffer.extend(_STAMP_LE.pack(*divmod(first, NANOSECONDS_PER_SECOND)))
@@ -367,6 +361,139 @@ def _encode_trajectory_batch(stamps_ns, rows, names, field, values_struct, frame
         buffer.extend(empty_after)
         buffer.extend(_STAMP_LE.pack(*divmod(int(stamp_ns) - first, NANOSECONDS_PER_SECOND)))
     return bytes(buffer)
+
+
+#: Up to this many points a batch is packed by one cached ``struct.Struct`` (the live node's
+#: 3-4 steps per input sample: about 3 us against 15-35 us field by field); longer ones
+#: through a numpy record array (about 12 us for 50 points, against 100 us).
+_STRUCT_MAX_POINTS = 16
+
+
+def _point_layout(start, field, width):
+    """Offsets of a point's length, values and time_from_start, and its size [bytes].
+
+    ``start`` is the point's offset relative to the end of the encapsulation header (CDR
+    aligns relative to it); the values' sequence is aligned to 8, the rest to 4.
+    """
+    count = start + 4 * field
+    values = count + 4
+    values += -values % 8
+    duration = values + 8 * width + 4 * (3 - field)
+    return count - start, values - start, duration - start, duration + 8 - start
+
+
+class _BatchLayout:
+    """
+    The constant bytes of a batch message and the fixed layout of its points.
+
+    Only the header stamp, the point count, the values and the points' time_from_start
+    change from one message to the next; everything else (frame id, joint names, empty
+    sequences, padding) is laid out once. The first point may have other padding than the
+    rest (the alignment to 8 depends on where it starts); from the second on every point has
+    the same size and padding when that size is a multiple of 8 (``uniform``), which holds
+    for the force and acceleration batches. The bytes equal the field-by-field encoder's.
+    """
+
+    def __init__(self, names, field, frame_id):
+        width = len(names)
+        buffer = bytearray(_LITTLE + b'\x00\x00' + bytes(8))
+        _put_string(buffer, frame_id)
+        _align(buffer, 4)
+        buffer.extend(_UINT32.pack(width))
+        for name in names:
+            _put_string(buffer, name)
+        _align(buffer, 4)
+        #: The bytes between the header stamp and the point count.
+        self.middle = bytes(buffer[_HEADER_SIZE + 8:])
+        # Encapsulation (2 bytes, 2 option bytes 0), stamp, the constant part, point count.
+        self._head = f'2s2xiI{len(self.middle)}sI'
+        self.width = width
+        start = len(buffer) - _HEADER_SIZE + 4  # the first point, after the point count
+        count, values, duration, size = _point_layout(start, field, width)
+        self._first = (f'{count}xI{values - count - 4}x{width}d'
+                       f'{duration - values - 8 * width}x8x')  # its time_from_start is 0
+        count, values, duration, rest_size = _point_layout(start + size, field, width)
+        self.uniform = rest_size % 8 == 0
+        self._rest = f'{count}xI{values - count - 4}x{width}d{duration - values - 8 * width}xiI'
+        self._rest_dtype = np.dtype({
+            'names': ['count', 'values', 'sec', 'nanosec'],
+            'formats': ['<u4', ('<f8', (width,)), '<i4', '<u4'],
+            'offsets': [count, values, duration, duration + 4], 'itemsize': rest_size})
+        self._structs = {}
+
+    def _struct(self, n_points):
+        packer = self._structs.get(n_points)
+        if packer is None:
+            packer = self._structs[n_points] = struct.Struct(
+                f'<{self._head}{self._first}{self._rest * (n_points - 1)}')
+        return packer
+
+    def encode(self, stamps_ns, rows):
+        """Return the message of ``stamps_ns`` [ns] and ``rows`` (lists or arrays)."""
+        n_points = len(stamps_ns)
+        if n_points <= _STRUCT_MAX_POINTS:
+            return self._encode_struct(_as_list(stamps_ns), _as_list(rows))
+        return self._encode_array(stamps_ns, rows)
+
+    def _encode_struct(self, stamps, rows):
+        first = int(stamps[0])
+        width = self.width
+        values = [_LITTLE, *divmod(first, NANOSECONDS_PER_SECOND), self.middle, len(stamps),
+                  width, *rows[0]]
+        for stamp_ns, row in zip(stamps[1:], rows[1:]):
+            values += (width, *row, *divmod(int(stamp_ns) - first, NANOSECONDS_PER_SECOND))
+        return self._struct(len(stamps)).pack(*values)
+
+    def _encode_array(self, stamps_ns, rows):
+        stamps = np.asarray(stamps_ns)
+        values = np.asarray(rows, dtype=np.float64)
+        if stamps.dtype.kind not in 'iu' or values.shape != (stamps.size, self.width):
+            return None
+        first = int(stamps[0])
+        sec, nanosec = np.divmod(stamps[1:].astype(np.int64) - first, NANOSECONDS_PER_SECOND)
+        if sec.size and (sec.min() < -2**31 or sec.max() >= 2**31):
+            return None  # the field-by-field encoder raises struct.error for these
+        points = np.zeros(stamps.size - 1, self._rest_dtype)
+        points['count'] = self.width
+        points['values'] = values[1:]
+        points['sec'] = sec
+        points['nanosec'] = nanosec
+        head = struct.pack(f'<{self._head}{self._first}', _LITTLE,
+                           *divmod(first, NANOSECONDS_PER_SECOND), self.middle, stamps.size,
+                           self.width, *values[0].tolist())
+        return head + points.tobytes()
+
+
+def _as_list(values):
+    return values.tolist() if isinstance(values, np.ndarray) else values
+
+
+#: Batch layouts by (joint names, field, frame id); a few frame ids are expected.
+_LAYOUTS = {}
+_MAX_LAYOUTS = 64
+
+
+def _encode_trajectory_batch(stamps_ns, rows, names, field, values_struct, frame_id):
+    """
+    Serialise steps as a ``JointTrajectory``: one point per step, the values in one sequence.
+
+    ``field`` is the point's sequence that holds the values (0 positions, 1 velocities,
+    2 accelerations, 3 effort); the others are empty. ``header.stamp`` is the first step's
+    stamp, each point's ``time_from_start`` the step's stamp minus it (exact integer ns).
+    Stamps and rows may be lists or numpy arrays (no conversion needed).
+    """
+    key = (names, field, frame_id)
+    layout = _LAYOUTS.get(key)
+    if layout is None:
+        layout = _BatchLayout(names, field, frame_id)
+        if len(_LAYOUTS) < _MAX_LAYOUTS:
+            _LAYOUTS[key] = layout
+    if layout.uniform and len(stamps_ns):
+        data = layout.encode(stamps_ns, rows)
+        if data is not None:
+            return data
+    return _encode_trajectory_batch_generic(_as_list(stamps_ns), _as_list(rows), names, field,
+                                            values_struct, frame_id)
 
 
 def encode_force_batch(stamps_ns, forces_n, frame_id=contract.VEHICLE_FRAME):

@@ -207,7 +207,6 @@ class DynamicsNode(Node):
                                   for topic in OUTPUT_TOPICS]
         # Lossless when the forces keep all (the node's option or a qos_overrides parameter).
         self._lossless_output = is_keep_all(self._force_publishers[0].qos_profile)
-        self._publish_calls = [publisher.publish for publisher in self._force_publishers]
         self._batch_publisher = self._output_publisher(JointTrajectory, BATCH_TOPIC, output_qos)
         # The carbody accelerations: same QoS, decimation and reader check as the forces.
         self._acceleration_templates = [AccelTemplate(frame) for frame in contract.CARBODY_FRAMES]
@@ -216,11 +215,21 @@ class DynamicsNode(Node):
             for topic in contract.ACCELERATION_TOPICS]
         self._acceleration_batch_publisher = self._output_publisher(
             JointTrajectory, contract.ACCELERATION_BATCH_TOPIC, output_qos)
+        # Matched-reader counts, asked per published sample, straight from the rcl handles.
+        self._force_reader_counts = [publisher.handle.get_subscription_count
+                                     for publisher in self._force_publishers]
+        self._acceleration_reader_counts = [publisher.handle.get_subscription_count
+                                            for publisher in self._acceleration_publishers]
+        self._batch_reader_count = self._batch_publisher.handle.get_subscription_count
+        self._acceleration_batch_reader_count = (
+            self._acceleration_batch_publisher.handle.get_subscription_count)
         self.acceleration_batch_messages = 0
         #: Input messages taken and fully processed (their outputs published).
         self.processed_inputs = 0
-        #: Acceleration steps not yet published on the batch topic: (stamps, rows).
+        #: Acceleration steps not yet published on the batch topic: (stamps, rows), lists of
+        #: the engine's arrays, and how many steps they hold.
         self._pending_accelerations = ([], [])
+        self._pending_steps = 0
         self._pending_since_s = None
         self._diagnostics_publisher = self.create_publisher(
             DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
@@ -325,8 +334,7 @@ class DynamicsNode(Node):
         for kind, _index, text in output.events:
             self._note_event(kind, text)
         if output.forces_n.shape[0]:
-            self._publish(output.stamps_ns.tolist(), output.forces_n.tolist(),
-                          output.accelerations_up_mps2.tolist())
+            self._publish(output.stamps_ns, output.forces_n, output.accelerations_up_mps2)
         self._flush_accelerations()  # the segment ends here
         self._last_step_ns = self._next_publish_ns = None
         self._waiting_logged = self._synchronised_logged = False
@@ -375,81 +383,112 @@ class DynamicsNode(Node):
             self.get_logger().error(
                 'non-finite wheel force computed: engine reset (state_fault)')
             return
-        self.contact_loss_samples += int(np.count_nonzero(contact_loss_mask(
-            forces, self._static_load_n, self.engine.contact)))
-        self._publish(output.stamps_ns.tolist(), forces.tolist(), accelerations.tolist())
+        # Q0 + dQ < 0 (or = 0) exactly when dQ < -Q0 (or <= -Q0): a rounded sum keeps its
+        # sign. One reduction in the common case, the per-sample mask only when needed.
+        if forces.min() <= -self._static_load_n:
+            self.contact_loss_samples += int(np.count_nonzero(contact_loss_mask(
+                forces, self._static_load_n, self.engine.contact)))
+        self._publish(output.stamps_ns, forces, accelerations)
 
     def _publish(self, stamps, forces, accelerations):
-        period = self._period_ns
-        decimation_ns = period * self.decimation
-        templates = self._templates
-        calls = self._publish_calls
-        publishers = self._force_publishers
-        lossless = self._lossless_output
-        last = self._last_step_ns
-        next_publish = self._next_publish_ns
-        # Per-axle topics without a matched reader are skipped: a publish costs about 30 us
-        # with a reader and still several us without one, and nobody could receive it.
-        axles = [axle for axle in range(4) if publishers[axle].get_subscription_count()]
-        points = [point for point, publisher in enumerate(self._acceleration_publishers)
-                  if publisher.get_subscription_count()]
-        batch_stamps, batch_forces, batch_accelerations = [], [], []
-        for step_ns, row, row_a in zip(stamps, forces, accelerations):
-            # A new segment (start, gap, reset) publishes its first step.
-            if last is None or step_ns != last + period or step_ns >= next_publish:
-                for axle in axles:
-                    data = templates[axle].encode(step_ns, row[axle])
-                    if lossless:
-                        self.output_retries += publish_until_sent(
-                            publishers[axle], data, self._keep_going)
-                    else:
-                        calls[axle](data)
-                for point in points:
-                    self._send(self._acceleration_publishers[point],
-                               self._acceleration_templates[point].encode(step_ns, row_a[point]))
-                batch_stamps.append(step_ns)
-                batch_forces.append(row)
-                batch_accelerations.append(row_a)
-                next_publish = step_ns + decimation_ns
-            last = step_ns
-        published = len(batch_stamps)
-        if published and self._batch_publisher.get_subscription_count():
-            self.batch_messages += 1
-            data = encode_force_batch(batch_stamps, batch_forces)
-            if lossless:
-                self.output_retries += publish_until_sent(self._batch_publisher, data,
-                                                          self._keep_going)
-            else:
-                self._batch_publisher.publish(data)
-        if published and self._acceleration_batch_publisher.get_subscription_count():
-            pending_stamps, pending_rows = self._pending_accelerations
-            if pending_stamps and batch_stamps[0] != pending_stamps[-1] + decimation_ns:
-                self._flush_accelerations()  # a new segment starts a new message
-            self._pending_accelerations[0].extend(batch_stamps)
-            self._pending_accelerations[1].extend(batch_accelerations)
-            if self._pending_since_s is None:
-                self._pending_since_s = time.monotonic()
-            if len(self._pending_accelerations[0]) >= ACCELERATION_BATCH_STEPS:
-                self._flush_accelerations()
+        """Publish output steps (numpy arrays from the engine) on the topics with readers."""
+        last, next_publish, rows = self._published_rows(stamps)
+        if rows is not None:  # decimation: only some steps go out
+            stamps, forces, accelerations = stamps[rows], forces[rows], accelerations[rows]
+        published = stamps.shape[0]
+        if published:
+            self._publish_steps(stamps, forces, accelerations)
         self._last_step_ns = last
         self._next_publish_ns = next_publish
         self.published_steps += published
+
+    def _published_rows(self, stamps):
+        """
+        Return (last step, next step due, rows to publish or None for all) of ``stamps``.
+
+        A new segment (start, gap, reset) publishes its first step, then every
+        ``publish_decimation``-th; with decimation 1 that is every step.
+        """
+        period = self._period_ns
+        decimation_ns = period * self.decimation
+        last = self._last_step_ns
+        next_publish = self._next_publish_ns
+        if not stamps.shape[0]:
+            return last, next_publish, None
+        if self.decimation == 1:
+            last = int(stamps[-1])
+            return last, last + decimation_ns, None
+        rows = []
+        for row, step_ns in enumerate(stamps.tolist()):
+            if last is None or step_ns != last + period or step_ns >= next_publish:
+                rows.append(row)
+                next_publish = step_ns + decimation_ns
+            last = step_ns
+        return last, next_publish, rows
+
+    def _publish_steps(self, stamps, forces, accelerations):
+        """Publish steps on the per-axle and per-point topics with readers, then the batches."""
+        # Per-axle topics without a matched reader are skipped: a publish costs about 30 us
+        # with a reader and still several us without one, and nobody could receive it. The
+        # counts are asked of the rcl handles (rclpy's wrapper costs 3x as much per call).
+        axles = [axle for axle, count in enumerate(self._force_reader_counts) if count()]
+        points = [point for point, count in enumerate(self._acceleration_reader_counts)
+                  if count()]
+        if axles or points:
+            self._publish_per_step(stamps.tolist(), forces.tolist(), accelerations.tolist(),
+                                   axles, points)
+        if self._batch_reader_count():
+            self.batch_messages += 1
+            self._send(self._batch_publisher, encode_force_batch(stamps, forces))
+        if self._acceleration_batch_reader_count():
+            self._queue_accelerations(stamps, accelerations)
+
+    def _publish_per_step(self, stamps, forces, accelerations, axles, points):
+        """One WrenchStamped per step and axle, one AccelStamped per step and point."""
+        templates = self._templates
+        publishers = self._force_publishers
+        acceleration_templates = self._acceleration_templates
+        acceleration_publishers = self._acceleration_publishers
+        send = self._send
+        for step_ns, row, row_a in zip(stamps, forces, accelerations):
+            for axle in axles:
+                send(publishers[axle], templates[axle].encode(step_ns, row[axle]))
+            for point in points:
+                send(acceleration_publishers[point],
+                     acceleration_templates[point].encode(step_ns, row_a[point]))
+
+    def _queue_accelerations(self, stamps, accelerations):
+        """Add published steps to the pending acceleration batch; send it when it is full."""
+        pending_stamps, pending_rows = self._pending_accelerations
+        if pending_stamps and int(stamps[0]) != (
+                int(pending_stamps[-1][-1]) + self._period_ns * self.decimation):
+            self._flush_accelerations()  # a new segment starts a new message
+            pending_stamps, pending_rows = self._pending_accelerations
+        pending_stamps.append(stamps)
+        pending_rows.append(accelerations)
+        self._pending_steps += stamps.shape[0]
+        if self._pending_since_s is None:
+            self._pending_since_s = time.monotonic()
+        if self._pending_steps >= ACCELERATION_BATCH_STEPS:
+            self._flush_accelerations()
 
     def _flush_accelerations(self):
         """Publish the pending acceleration steps as one batch message (if any)."""
         stamps, rows = self._pending_accelerations
         self._pending_accelerations = ([], [])
+        self._pending_steps = 0
         self._pending_since_s = None
         if stamps:
             self.acceleration_batch_messages += 1
             self._send(self._acceleration_batch_publisher,
-                       encode_acceleration_batch(stamps, rows))
+                       encode_acceleration_batch(np.concatenate(stamps), np.concatenate(rows)))
 
     def _send(self, publisher, data):
         if self._lossless_output:
             self.output_retries += publish_until_sent(publisher, data, self._keep_going)
         else:
-            publisher.publish(data)
+            # The rcl handle's own call: rclpy's wrapper adds a type check and a guard.
+            publisher.handle.publish_raw(data)
 
     def _keep_going(self):
         # Between retries of a held-back publish: keep timers and services alive.

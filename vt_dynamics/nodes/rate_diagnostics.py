@@ -60,7 +60,9 @@ class InputRateDiagnostics:
 
     def __init__(self, node, prefix):
         value = node.get_parameter
-        self._clock = node.get_clock()
+        # The rcl clock's own call (sim time included): rclpy's Clock.now() also builds a
+        # Time object, a few us per input wake-up.
+        self._clock_now = node.get_clock().handle.get_now
         self._prefix = prefix
         self._expected_hz = float(value('expected_input_rate_hz').value)
         tolerance = float(value('input_rate_tolerance').value)
@@ -83,7 +85,7 @@ class InputRateDiagnostics:
 
     def now_s(self):
         """Return the node's ROS clock [s] (sim time under ``use_sim_time``)."""
-        return self._clock.now().nanoseconds / NANOSECONDS_PER_SECOND
+        return self._clock_now().nanoseconds / NANOSECONDS_PER_SECOND
 
     def tick(self, count, first_stamp_ns, last_stamp_ns):
         """
