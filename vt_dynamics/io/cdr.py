@@ -370,7 +370,8 @@ _STRUCT_MAX_POINTS = 16
 
 
 def _point_layout(start, field, width):
-    """Offsets of a point's length, values and time_from_start, and its size [bytes].
+    """
+    Offsets of a point's length, values and time_from_start, and its size [bytes].
 
     ``start`` is the point's offset relative to the end of the encapsulation header (CDR
     aligns relative to it); the values' sequence is aligned to 8, the rest to 4.
