@@ -256,8 +256,9 @@ class ProfileWindow:
         stamps = self.stamps_ns
         times = np.asarray(times_ns, dtype=np.int64) + origin_ns
         # side='left': a time on a stamp belongs to the interval that ends there, so the
-        # answer does not depend on whether later samples have arrived yet.
-        index = np.searchsorted(stamps, times, side='left') - 1
+        # answer does not depend on whether later samples have arrived yet. (The method, not
+        # np.searchsorted: the same search without the dispatch, 1 us a call live.)
+        index = stamps.searchsorted(times, side='left') - 1
         np.minimum(index, stamps.size - 2, out=index)
         np.maximum(index, 0, out=index)
         index += self._start
@@ -280,8 +281,7 @@ class ProfileWindow:
 
         """
         # side='left': see front_chainage (a knot belongs to the interval that ends there).
-        index = np.searchsorted(self._x[self._start:self._frozen_end], positions_m,
-                                side='left') - 1
+        index = self._x[self._start:self._frozen_end].searchsorted(positions_m, side='left') - 1
         np.minimum(index, self.usable_count - 2, out=index)
         np.maximum(index, 0, out=index)
         index += self._start

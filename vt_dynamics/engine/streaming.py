@@ -431,6 +431,6 @@ class StreamingEngine:
         self.output_count += stamps.size
         self.last_output_stamp_ns = int(stamps[-1])
         # Keep the rear axle's interval and its left neighbour; older samples are not needed.
-        rear_index = int(np.searchsorted(window.chainage_m, positions[-1, -1], side='right')) - 2
+        rear_index = int(window.chainage_m.searchsorted(positions[-1, -1], side='right')) - 2
         window.drop_before(max(0, rear_index))
         return stamps, outputs
