@@ -23,7 +23,11 @@ from vt_dynamics.ros.streams import publish_until_sent, stream_qos
 
 PROGRESS_PERIOD_S = 1.0
 CLOCK_PERIOD_S = 0.01
-ACK_TIMEOUT_S = 5.0
+#: How long the replay waits at the end for its readers' acknowledgements [s]: a flow-
+#: controlled reader on a loaded machine can be many seconds behind, and what it has not
+#: taken when the writer goes is lost (seen: 130 of 8000 samples with 5 s, a chain at 16x
+#: requested beside a parallel test). Readers that leave end the wait.
+ACK_TIMEOUT_S = 120.0
 
 
 @dataclass(frozen=True)
@@ -176,15 +180,22 @@ class _Player:
         self.progress_wall = time.monotonic()
 
     def wait_for_acks(self):
-        """Wait (up to :data:`ACK_TIMEOUT_S` in all) until every subscriber acknowledged."""
+        """
+        Wait (up to :data:`ACK_TIMEOUT_S` in all) until every subscriber acknowledged.
+
+        A topic whose subscribers have all gone is not waited for; one still unacknowledged
+        at the deadline gets a warning line (what its readers had not taken is lost to them).
+        """
         from rclpy.duration import Duration
         deadline = time.monotonic() + ACK_TIMEOUT_S
         for publisher in self._all_publishers().values():
-            remaining_s = max(0.0, deadline - time.monotonic())
-            remaining_ns = int(remaining_s * contract.NANOSECONDS_PER_SECOND)
-            if not publisher.wait_for_all_acked(Duration(nanoseconds=remaining_ns)):
-                print(f'replay: warning: {publisher.topic_name} not acknowledged by every '
-                      f'subscriber within {ACK_TIMEOUT_S} s', file=sys.stderr)
+            while not publisher.wait_for_all_acked(Duration(seconds=1.0)):
+                if publisher.get_subscription_count() == 0:
+                    break
+                if time.monotonic() > deadline:
+                    print(f'replay: warning: {publisher.topic_name} not acknowledged by every '
+                          f'subscriber within {ACK_TIMEOUT_S:g} s', file=sys.stderr)
+                    break
 
     def _publish_clock(self, bag_ns):
         from builtin_interfaces.msg import Time
