@@ -75,6 +75,7 @@ docs: $(DOCS_STAMP)
 # are marked AMENT_IGNORE so that the linters (test_flake8) skip its generated conf.py.
 rosdoc2: $(DOCS_STAMP)
 	$(BIN)/python -c 'import rosdoc2' 2>/dev/null || $(BIN)/pip install rosdoc2
+	rm -rf docs_build  # rosdoc2 keeps the pages of modules that have gone (stale autosummary)
 	PATH=$(abspath $(BIN)):$$PATH $(BIN)/rosdoc2 build --package-path . $(ARGS)
 	touch docs_build/AMENT_IGNORE docs_output/AMENT_IGNORE cross_reference/AMENT_IGNORE
 	@echo 'rosdoc2: docs_output/vt_dynamics/index.html'
