@@ -45,7 +45,9 @@ def write_estimate_report(out_dir, recorded, truth, speed_kmh, noise):
     force_std = recorded.get(contract.absolute(contract.ESTIMATE_FORCE_STD_TOPICS[0]))
     if profile is None or force is None or len(profile) < 100:
         raise ValueError('the estimator published too little to report; see the logs')
-    x, z, s = profile[:, 1], profile[:, 2], profile_std[:len(profile), 2]
+    profile, s, profile_unpaired = _paired(profile, profile_std)
+    force, fs, force_unpaired = _paired(force, force_std)
+    x, z = profile[:, 1], profile[:, 2]
     true_z = truth.profile.evaluate(x)
     figure, axes = plt.subplots(3, 1, figsize=(11, 10))
     axes[0].fill_between(x, (z - 2 * s) * 1e3, (z + 2 * s) * 1e3, color='C0', alpha=0.25,
@@ -68,7 +70,6 @@ def write_estimate_report(out_dir, recorded, truth, speed_kmh, noise):
     t = (force[:, 0] - t0) / contract.NANOSECONDS_PER_SECOND
     index = np.searchsorted(truth.stamps_ns, force[:, 0].astype(np.int64))
     f_true = truth.forces_n[np.minimum(index, len(truth.forces_n) - 1), 0]
-    fs = force_std[:len(force), 2]
     axes[2].fill_between(t, force[:, 2] - 2 * fs, force[:, 2] + 2 * fs, color='C1', alpha=0.3,
                          label='estimate +/- 2 sigma')
     axes[2].plot(t, f_true, 'k', lw=0.6, label='forward engine')
@@ -89,6 +90,30 @@ def write_estimate_report(out_dir, recorded, truth, speed_kmh, noise):
                'profile_stated_sigma_mean_mm': float(np.mean(s) * 1e3),
                'profile_within_2_sigma': inside, 'd1_correlation': correlation,
                'force_axle_1_rms_true_n': float(np.std(f_true)),
-               'force_axle_1_rms_estimate_n': float(np.std(force[:, 2]))}
+               'force_axle_1_rms_estimate_n': float(np.std(force[:, 2])),
+               'profile_rows_without_their_std': profile_unpaired,
+               'force_rows_without_their_std': force_unpaired}
     atomic_write(os.path.join(out_dir, SUMMARY_NAME), json.dumps(summary, indent=1) + '\n')
     return summary
+
+
+def _paired(values, stds):
+    """
+    Return (the value rows that have their std row, those stds, how many rows had none).
+
+    A value and its std are two messages, on two topics: a recorder on a loaded machine can
+    keep one and miss the other, so they are paired by stamp and chainage, not by position.
+    """
+    if stds is None:
+        raise ValueError('the estimator published no standard deviations; see the logs')
+
+    def key(row):  # a force row has no chainage (NaN, which equals nothing)
+        return int(row[0]), float(row[1]) if np.isfinite(row[1]) else None
+    std_of = {key(row): row[2] for row in stds}
+    keys = [key(row) for row in values]
+    found = np.array([key in std_of for key in keys], dtype=bool)
+    if np.count_nonzero(found) < 100:
+        raise ValueError('the estimator published too little to report; see the logs')
+    paired = values[found]
+    sigma = np.array([std_of[key] for key, hit in zip(keys, found) if hit])
+    return paired, sigma, int(found.size - np.count_nonzero(found))
