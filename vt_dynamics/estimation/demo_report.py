@@ -66,8 +66,7 @@ def write_estimate_report(out_dir, recorded, truth, speed_kmh, noise):
     axes[1].plot(x[keep], d1_est * 1e3, 'C0', lw=0.8,
                  label=f'estimate, D1 (corr {correlation:.3f})')
     axes[1].set(xlabel='chainage [m]', ylabel='D1 longitudinal level [mm]')
-    t0 = truth.stamps_ns[0]
-    t = (force[:, 0] - t0) / contract.NANOSECONDS_PER_SECOND
+    t = (force[:, 0] - truth.stamps_ns[0]) / contract.NANOSECONDS_PER_SECOND
     index = np.searchsorted(truth.stamps_ns, force[:, 0].astype(np.int64))
     f_true = truth.forces_n[np.minimum(index, len(truth.forces_n) - 1), 0]
     axes[2].fill_between(t, force[:, 2] - 2 * fs, force[:, 2] + 2 * fs, color='C1', alpha=0.3,
@@ -84,11 +83,11 @@ def write_estimate_report(out_dir, recorded, truth, speed_kmh, noise):
     figure.savefig(buffer, format='png', dpi=90)
     plt.close(figure)
     atomic_write(path, buffer.getvalue())
-    inside = float(np.mean(np.abs(z - true_z) <= 2 * s))
     summary = {'speed_kmh': speed_kmh, 'profile_nodes': int(len(x)),
                'profile_error_rms_mm': float(np.std(z - true_z) * 1e3),
                'profile_stated_sigma_mean_mm': float(np.mean(s) * 1e3),
-               'profile_within_2_sigma': inside, 'd1_correlation': correlation,
+               'profile_within_2_sigma': float(np.mean(np.abs(z - true_z) <= 2 * s)),
+               'd1_correlation': correlation,
                'force_axle_1_rms_true_n': float(np.std(f_true)),
                'force_axle_1_rms_estimate_n': float(np.std(force[:, 2])),
                'profile_rows_without_their_std': profile_unpaired,
