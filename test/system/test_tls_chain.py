@@ -42,8 +42,13 @@ PROBE = textwrap.dedent("""
         heard[sender] = heard.get(sender, 0) + 1
     node.create_subscription(String, 'probe', on_probe, 10)
     force_sub = node.create_subscription(
-        WrenchStamped, '/wheel_force/axle_1', lambda m: forces.__setitem__(0, forces[0] + 1),
+        WrenchStamped, '/wheel_force/axle_1', lambda m: on_force(m),
         QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    span = []
+    def on_force(message):
+        forces[0] += 1
+        stamp = message.header.stamp.sec * 10**9 + message.header.stamp.nanosec
+        span[:] = [span[0] if span else stamp, stamp]
     pub = node.create_publisher(String, 'probe', 10)
     end, sent, next_t, announced = time.monotonic() + duration, 0, time.monotonic(), False
     while time.monotonic() < end:
@@ -53,7 +58,8 @@ PROBE = textwrap.dedent("""
         if not announced and force_sub.get_publisher_count() >= 1:
             print('matched', flush=True); announced = True
     heard.pop(name, None)
-    print('PROBE', json.dumps({'sent': sent, 'heard': heard, 'forces': forces[0]}), flush=True)
+    print('PROBE', json.dumps({'sent': sent, 'heard': heard, 'forces': forces[0],
+                               'span_ns': span}), flush=True)
 """)
 SNIFF = textwrap.dedent("""
     import socket, sys, time
@@ -144,7 +150,13 @@ def test_chain_crosses_tls_and_strangers_get_nothing(network, tmp_path):
     # The chain's forces cross to b: as many as reach the probe beside the node on a (about
     # 4000 of axle 1 for the 300 m at 250 km/h, 3981 in the first run here).
     assert probes['a']['forces'] > 3000, probes
-    assert probes['b']['forces'] >= 0.99 * probes['a']['forces'], probes
+    # b may match the node's writer later than a (through the discovery server) and miss the
+    # start: what it missed before its first force is not loss. From its first force to its
+    # last it gets every 1 ms step, and it ends with a.
+    first_ns, last_ns = probes['b']['span_ns']
+    assert probes['b']['forces'] == (last_ns - first_ns) // 1_000_000 + 1, probes
+    assert probes['b']['span_ns'][1] == probes['a']['span_ns'][1], probes
+    assert probes['b']['forces'] >= 0.8 * probes['a']['forces'], probes
     assert probes['a']['heard'].get('b', 0) > 20 and probes['b']['heard'].get('a', 0) > 20
     for stranger in ('r', 'plain'):
         # Nothing reaches them, and nothing of theirs reaches anyone.
